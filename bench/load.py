@@ -31,8 +31,6 @@ import os
 import platform
 import secrets
 import shutil
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -81,12 +79,6 @@ end
 
 
 # --- the service under test -------------------------------------------------------------
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @contextlib.contextmanager
@@ -141,49 +133,23 @@ class Service:
 
 @contextlib.contextmanager
 def service(database_url: str, workers: int, tmp: Path) -> Iterator[Service]:
-    port = _free_port()
-    env = {
-        **os.environ,
-        "ROBOPCS_DATABASE_URL": database_url,
-        "ROBOPCS_ADMIN_KEY": ADMIN_KEY,
-        "ROBOPCS_DATA_DIR": str(tmp / "data"),
-        "ROBOPCS_LOG_LEVEL": "WARNING",
-        "ROBOPCS_RATE_LIMIT_PER_S": "0",
-    }
-    env.pop("ROBOPCS_JOB_BROKER_URL", None)  # training in process: the bench needs no worker
-    log = (tmp / f"uvicorn-{workers}.log").open("wb")
-    proc = subprocess.Popen(
-        [
-            *(sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory"),
-            *("--host", "127.0.0.1", "--port", str(port), "--workers", str(workers)),
-            *("--log-level", "warning", "--no-access-log"),
-        ],
-        cwd=REPO,
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
-    svc = Service(proc, f"http://127.0.0.1:{port}", workers)
-    try:
-        deadline = time.monotonic() + 90
-        while True:
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError((tmp / f"uvicorn-{workers}.log").read_text()[-3000:])
-            with contextlib.suppress(httpx.TransportError):
-                if httpx.get(f"{svc.url}/health", timeout=2).status_code == 200:
-                    break
-            time.sleep(0.2)
-        yield svc
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        log.close()
+    """uvicorn with ``workers`` worker processes on ``database_url`` (already migrated)."""
+    from app import devserver  # after main() put the repository on sys.path
+
+    with devserver.server_process(
+        database_url,
+        admin_key=ADMIN_KEY,
+        tmp=tmp,
+        extra_env={
+            "ROBOPCS_RATE_LIMIT_PER_S": "0",  # measure the service, not the limiter
+            "ROBOPCS_JOB_BROKER_URL": None,  # training in process: the bench needs no worker
+        },
+        workers=workers,
+        name=f"uvicorn-{workers}",
+        start_timeout_s=90,  # two workers on two busy cores can take a while
+        stop_timeout_s=30,
+    ) as srv:
+        yield Service(srv.proc, srv.url, workers)
 
 
 def prepare(url: str) -> tuple[int, int, list[dict[str, Any]]]:

@@ -24,9 +24,6 @@ import datetime as dt
 import json
 import os
 import platform
-import signal
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -34,60 +31,18 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from app import devserver
+from app.db.migrate import upgrade
 from app.kinematics.dh import fk_dh
 from app.kinematics.poses import matrix_to_pose, pose_to_matrix
 from app.kinematics.presets import PRESETS
 from app.pcs.angles import kuka_pose_to_nc
-from app.pcs.bridge import NCSimulator, free_port
+from app.pcs.bridge import NCSimulator
 
 REPO = Path(__file__).resolve().parents[1]
 KEY = "bench-admin-key-0123456789"
 CENTRE = np.array([20.0, -60.0, 70.0, 10.0, 50.0, -20.0])
 WCS = [1500.0, -200.0, 800.0, 30.0, 0.0, 0.0]
-
-
-def _start_service(db_url: str, tmp: Path) -> tuple[subprocess.Popen, str]:
-    port = free_port()
-    env = {
-        **os.environ,
-        "ROBOPCS_DATABASE_URL": db_url,
-        "ROBOPCS_ADMIN_KEY": KEY,
-        "ROBOPCS_DATA_DIR": str(tmp),
-        "ROBOPCS_LOG_LEVEL": "WARNING",
-        "ROBOPCS_LOG_JSON": "false",
-    }
-    subprocess.run([sys.executable, "-m", "app.cli", "migrate"], cwd=REPO, env=env, check=True)
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "uvicorn",
-            "app.main:create_app",
-            "--factory",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--log-level",
-            "warning",
-            "--no-access-log",
-        ],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"{url}/health", timeout=1).status_code == 200:
-                return proc, url
-        except httpx.TransportError:
-            time.sleep(0.2)
-    proc.kill()
-    raise SystemExit("uvicorn did not start")
 
 
 def _setup(http: httpx.Client, rng: np.random.Generator) -> tuple[int, list[list[float]]]:
@@ -168,30 +123,18 @@ async def _nc_points(sim: NCSimulator, nc: list[list[float]], n: int, nc_poll_s:
     return ms, refused
 
 
-def bench_opcua(db_url: str, tmp: Path, rid: int, nc: list[list[float]], n: int) -> dict:
+def bench_opcua(env: dict[str, str], tmp: Path, rid: int, nc: list[list[float]], n: int) -> dict:
+    """The OPC UA rows: ``robopcs bridge opcua`` (environment ``env``: the service's database)
+    against the simulated NC, polled by the fake NC loop."""
+
     async def run() -> dict:
         sim = NCSimulator()
         await sim.start()
-        env = {**os.environ, "ROBOPCS_DATABASE_URL": db_url, "ROBOPCS_LOG_LEVEL": "WARNING"}
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "app.cli",
-                "bridge",
-                "opcua",
-                "--endpoint",
-                sim.endpoint,
-                "--robot-id",
-                str(rid),
-                "--poll-ms",
-                "100",
-            ],
-            cwd=REPO,
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
+        proc = devserver.start_python(
+            ["-m", "app.cli", "bridge", "opcua", "--endpoint", sim.endpoint,
+             "--robot-id", str(rid), "--poll-ms", "100"],
+            env=env, log_path=tmp / "bridge.log",
+        )  # fmt: skip
         try:
             await _nc_points(sim, nc, 3, 0.1, 1)  # warm-up: connect, model load
             out = {}
@@ -200,8 +143,7 @@ def bench_opcua(db_url: str, tmp: Path, rid: int, nc: list[list[float]], n: int)
                 out[name] = {**_stats(ms), "refused": int(refused)}
             return out
         finally:
-            proc.send_signal(signal.SIGTERM)
-            proc.wait(timeout=30)
+            devserver.stop_process(proc, timeout_s=30)
             await sim.stop()
 
     return asyncio.run(run())
@@ -215,15 +157,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         db_url = f"sqlite:///{tmp / 'bench.db'}"
-        proc, url = _start_service(db_url, tmp)
-        try:
-            with httpx.Client(base_url=url, headers={"X-API-Key": KEY}, timeout=30) as http:
+        upgrade(db_url)
+        # the bridge runs with the service's environment: same database and settings
+        env = devserver.service_env(db_url, admin_key=KEY, data_dir=tmp / "data")
+        with devserver.server_process(db_url, admin_key=KEY, tmp=tmp) as srv:
+            with httpx.Client(base_url=srv.url, headers={"X-API-Key": KEY}, timeout=30) as http:
                 rid, nc = _setup(http, rng)
                 rows = {"http_exchange": bench_http(http, rid, nc, args.points * 3)}
-            rows.update(bench_opcua(db_url, tmp, rid, nc[200:], args.points))
-        finally:
-            proc.terminate()
-            proc.wait(timeout=20)
+            rows.update(bench_opcua(env, tmp, rid, nc[200:], args.points))
     print("| path | n | mean ms | p50 ms | p99 ms | max ms | refused |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for name, r in rows.items():

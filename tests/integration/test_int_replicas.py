@@ -18,10 +18,6 @@ import contextlib
 import json
 import os
 import secrets
-import signal
-import socket
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -34,7 +30,9 @@ import pytest
 import redis
 from sqlalchemy.engine import make_url
 
+from app import devserver
 from app.db.migrate import upgrade
+from app.devserver import Running
 from app.errors import ProblemError
 from app.services.jobs import QUEUE_NAME, BrokerJobRunner, resolve_job
 from app.services.training import run_training
@@ -44,7 +42,6 @@ from tests.helpers import KR500_TOOL, make_robot, random_joints, reference_tcp
 
 pytestmark = pytest.mark.integration
 
-REPO = Path(__file__).resolve().parents[2]
 ADMIN_KEY = "replicas-admin-key-0123456789"
 PG_SERVER_URL = os.environ.get(
     "ROBOPCS_TEST_PG_SERVER_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
@@ -52,88 +49,44 @@ PG_SERVER_URL = os.environ.get(
 REDIS_URL = os.environ.get("ROBOPCS_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 #: Activation -> the other replica answers with the new model (the issue's bound).
 PROPAGATION_BOUND_S = 1.0
-
-
-@dataclass
-class Proc:
-    proc: subprocess.Popen[bytes]
-    log_path: Path
-    url: str = ""
-
-    def log(self) -> str:
-        return self.log_path.read_text(errors="replace")[-4000:]
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _stop(p: Proc, sig: int = signal.SIGTERM) -> None:
-    if p.proc.poll() is None:
-        p.proc.send_signal(sig)
-        try:
-            p.proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            p.proc.kill()
-            p.proc.wait(timeout=10)
-    with contextlib.suppress(ProcessLookupError, PermissionError):
-        os.killpg(p.proc.pid, signal.SIGKILL)
+#: SIGTERM -> exit; the worker's clean stop (exit code 0) is asserted, so give it time.
+STOP_TIMEOUT_S = 20.0
 
 
 @dataclass
 class Cell:
+    """One PostgreSQL database and one Redis namespace; ``extra_env`` (broker, namespace, log
+    level) is what every process of the cell gets on top of :func:`devserver.service_env`."""
+
     database_url: str
     namespace: str
-    env: dict[str, str]
+    extra_env: dict[str, str]
     tmp: Path
     redis: redis.Redis
 
-    def spawn(self, argv: list[str], name: str) -> Proc:
-        log_path = self.tmp / f"{name}.log"
-        with log_path.open("wb") as log:
-            proc = subprocess.Popen(
-                [sys.executable, *argv],
-                cwd=REPO,
-                env=self.env,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                start_new_session=True,
-            )
-        return Proc(proc, log_path)
+    def api(self, name: str) -> contextlib.AbstractContextManager[Running]:
+        """An API replica, healthy, for a ``with`` block (RuntimeError with its log if it never
+        is: the fixture, and so the test, errors)."""
+        return devserver.server_process(
+            self.database_url,
+            admin_key=ADMIN_KEY,
+            tmp=self.tmp,
+            extra_env=self.extra_env,
+            name=name,
+            stop_timeout_s=STOP_TIMEOUT_S,
+        )
 
-    def api(self, name: str) -> Proc:
-        for _attempt in range(3):  # another process may take the free port first
-            port = _free_port()
-            p = self.spawn(
-                [
-                    "-m",
-                    "uvicorn",
-                    "app.main:create_app",
-                    "--factory",
-                    "--host",
-                    "127.0.0.1",
-                    "--port",
-                    str(port),
-                    "--log-level",
-                    "warning",
-                    "--no-access-log",
-                ],
-                f"{name}-{port}",
-            )
-            p.url = f"http://127.0.0.1:{port}"
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline and p.proc.poll() is None:
-                with contextlib.suppress(httpx.TransportError):
-                    if httpx.get(f"{p.url}/health", timeout=2).status_code == 200:
-                        return p
-                time.sleep(0.1)
-            _stop(p)
-        pytest.fail(f"{name} did not become healthy:\n{p.log()}")
-
-    def worker(self) -> Proc:
-        return self.spawn(["-m", "app.cli", "worker"], f"worker-{secrets.token_hex(2)}")
+    def worker(self) -> Running:
+        """A ``robopcs worker`` on the cell's database and queue; the caller stops it."""
+        env = devserver.service_env(
+            self.database_url,
+            admin_key=ADMIN_KEY,
+            data_dir=self.tmp / "data",
+            extra_env=self.extra_env,
+        )
+        log_path = self.tmp / f"worker-{secrets.token_hex(2)}.log"
+        proc = devserver.start_python(["-m", "app.cli", "worker"], env=env, log_path=log_path)
+        return Running(proc, log_path)
 
     def queued_messages(self) -> list[dict]:
         raw = self.redis.hvals(f"{self.namespace}:{QUEUE_NAME}.msgs")
@@ -159,19 +112,14 @@ def cell(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cell]:
     database_url = server.set(database=dbname).render_as_string(hide_password=False)
     namespace = f"robopcs-test-{suffix}"
     tmp = tmp_path_factory.mktemp("replicas")
-    env = {
-        **os.environ,
-        "ROBOPCS_DATABASE_URL": database_url,
-        "ROBOPCS_ADMIN_KEY": ADMIN_KEY,
-        "ROBOPCS_DATA_DIR": str(tmp / "data"),
+    extra_env = {
         "ROBOPCS_LOG_LEVEL": "INFO",
-        "ROBOPCS_LOG_JSON": "false",
         "ROBOPCS_JOB_BROKER_URL": REDIS_URL,
         "ROBOPCS_JOB_NAMESPACE": namespace,
     }
     try:
         upgrade(database_url)
-        yield Cell(database_url, namespace, env, tmp, r)
+        yield Cell(database_url, namespace, extra_env, tmp, r)
     finally:
         for key in r.scan_iter(f"{namespace}:*"):
             r.delete(key)
@@ -181,16 +129,12 @@ def cell(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cell]:
 
 
 @pytest.fixture(scope="module")
-def replicas(cell: Cell) -> Iterator[tuple[Proc, Proc]]:
-    apis = [cell.api("api1"), cell.api("api2")]
-    try:
-        yield apis[0], apis[1]
-    finally:
-        for p in apis:
-            _stop(p)
+def replicas(cell: Cell) -> Iterator[tuple[Running, Running]]:
+    with cell.api("api1") as api1, cell.api("api2") as api2:
+        yield api1, api2
 
 
-def _client(p: Proc) -> httpx.Client:
+def _client(p: Running) -> httpx.Client:
     return httpx.Client(base_url=p.url, headers={"X-API-Key": ADMIN_KEY}, timeout=30)
 
 
@@ -233,7 +177,7 @@ def test_broker_down_is_503_and_the_row_is_marked() -> None:
 
 
 def test_train_on_one_replica_compensate_on_the_other(
-    cell: Cell, replicas: tuple[Proc, Proc]
+    cell: Cell, replicas: tuple[Running, Running]
 ) -> None:
     api1, api2 = replicas
     with _client(api1) as c1, _client(api2) as c2:
@@ -308,7 +252,7 @@ def test_train_on_one_replica_compensate_on_the_other(
             assert cal["result"]["residual_before"]["rms"] > 1.0
             assert cell.started_jobs() == 3
         finally:
-            _stop(worker)
+            devserver.stop_process(worker.proc, STOP_TIMEOUT_S)
         assert worker.proc.returncode == 0, worker.log()  # SIGTERM is a clean stop
 
         # a worker died mid-job: Redis hands its message back; it is failed, not rerun
@@ -320,7 +264,7 @@ def test_train_on_one_replica_compensate_on_the_other(
         try:
             m = _wait(c1, f"/api/v1/models/{model_c}")
         finally:
-            _stop(worker)
+            devserver.stop_process(worker.proc, STOP_TIMEOUT_S)
         assert m["status"] == "failed" and "worker died" in m["error"], m
         assert m["metrics"] is None or not m["metrics"]
         # the active model is untouched by the failed job
