@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import threading
 from contextlib import asynccontextmanager
 from typing import Any
 
@@ -47,6 +48,12 @@ intrinsic Z-Y'-X''. Every `/api/v1` route needs an `X-API-Key` header. Errors ar
 """
 
 
+def _warm_up() -> None:
+    from app.services.compensate import warm_up_kernels
+
+    log.info("compiled kernels ready in %.2f s", warm_up_kernels())
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
     admin_key = settings.admin_key.get_secret_value() if settings.admin_key else None
@@ -56,6 +63,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(_: FastAPI):  # type: ignore[no-untyped-def]
         app.state.audit.start()
+        # Compiled kernels load from numba's cache (or compile on a fresh install) in a
+        # thread: the service listens at once, a first /compensate waits for them.
+        threading.Thread(target=_warm_up, name="robopcs-warm-up", daemon=True).start()
         yield
         app.state.audit.stop()
         app.state.jobs.shutdown()

@@ -43,13 +43,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from app.compensation import kernels
 from app.kinematics.dh import RobotKinematics
 
 FORMAT_NAME = "robopcs.error_model"
 FORMAT_VERSION = 1
 INPUT_SPACES = ("joints", "xyz")
 _META_KEY = "__meta__"
-# Below this many queries a brute-force numpy distance beats building/querying a k-d tree.
+# Below this many queries a compiled brute-force distance beats building/querying a k-d tree.
 _BRUTE_FORCE_MAX_QUERIES = 32
 
 
@@ -375,14 +376,34 @@ class ErrorModel(ABC):
         out = self._predict_inputs(self._to_inputs(joints_deg, nominal_xyz_mm))
         return out[0] if single else out
 
+    def predict_one(
+        self, joints_deg: NDArray[np.float64], nominal_xyz_mm: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """:meth:`predict` of one configuration given as float arrays (6,) deg and (3,) mm:
+        (3,) mm. The /compensate hot path: no shape checks, both inputs required."""
+        return self._predict_inputs(self._one_input(joints_deg, nominal_xyz_mm))[0]
+
+    def extrapolation_distance_one(
+        self, joints_deg: NDArray[np.float64], nominal_xyz_mm: NDArray[np.float64]
+    ) -> float:
+        """:meth:`extrapolation_distance` of one configuration (float arrays (6,), (3,))."""
+        x = self._one_input(joints_deg, nominal_xyz_mm)
+        return float(kernels.nearest_distance(self._X_train, x)[0])
+
+    def _one_input(
+        self, joints_deg: NDArray[np.float64], nominal_xyz_mm: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        if self.input_space == "joints":
+            return joints_deg.reshape(1, 6)
+        return ((nominal_xyz_mm - self._xyz_mean) / self._xyz_scale).reshape(1, 3)
+
     def extrapolation_distance(
         self, joints_deg: ArrayLike | None, nominal_xyz_mm: ArrayLike | None
     ) -> NDArray[np.float64]:
         """Distance (m,) from each query to its nearest training sample, in input-space units."""
         X = self._to_inputs(joints_deg, nominal_xyz_mm)
         if len(X) <= _BRUTE_FORCE_MAX_QUERIES:
-            diff = self._X_train[None, :, :] - X[:, None, :]
-            return np.sqrt(np.einsum("mnd,mnd->mn", diff, diff).min(axis=1))
+            return kernels.nearest_distance(self._X_train, np.ascontiguousarray(X))
         if self._tree is None:
             self._tree = cKDTree(self._X_train)
         d, _ = self._tree.query(X, k=1)

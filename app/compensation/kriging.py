@@ -15,7 +15,8 @@ constraint sum w = 1 makes the two identical, and the covariance form keeps the 
 positive definite on the constraint space (better conditioned). The nugget is treated as
 measurement error (GSTools' default ``exact=False``): predictions are the noise-free field,
 continuous at the samples; with ``nugget=0`` the predictor interpolates the samples exactly.
-A single prediction is one distance vector, one correlation evaluation and one dot per axis.
+A prediction is one pass over the samples: distance, correlation and dot per axis, compiled
+(:func:`app.compensation.kernels.kriging_predict`).
 
 Caveat: the spherical model is positive definite only up to 3 dimensions; in 6-D joint space
 its K_ext may be indefinite. The LU solve does not need definiteness and ``rcond`` guards
@@ -38,8 +39,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
 from scipy.linalg.lapack import dgecon
-from scipy.spatial.distance import cdist, pdist, squareform
+from scipy.spatial.distance import pdist, squareform
 
+from app.compensation import kernels
 from app.compensation.base import (
     ErrorModel,
     ModelFitError,
@@ -52,15 +54,11 @@ from app.compensation.variogram import (
     VARIOGRAM_KINDS,
     VariogramFit,
     VariogramModel,
-    correlation,
     empirical_semivariogram,
     fit_variogram,
 )
 
 AXES = ("x", "y", "z")
-_KIND_CODE = {k: i for i, k in enumerate(VARIOGRAM_KINDS)}
-# Rows per chunk of a batch prediction: bounds the (chunk, n) distance matrix to ~8 MB.
-_CHUNK = 1000
 
 
 def _variogram_kinds(name: str, v: Any) -> tuple[str, ...]:
@@ -194,38 +192,23 @@ class KrigingModel(ErrorModel):
         self._inv_len = np.array([1.0 / v.len_scale for v in self.variograms])
         self._psill = np.array([v.psill for v in self.variograms])
         self._kinds = tuple(v.kind for v in self.variograms)
-        # Axes sharing a kind are evaluated together as one (k, n) block.
-        self._groups = tuple(
-            (kind, np.array([i for i, k in enumerate(self._kinds) if k == kind]))
-            for kind in dict.fromkeys(self._kinds)
-        )
+        self._kind_codes = np.array([kernels.KIND_CODES[k] for k in self._kinds], dtype=np.int64)
         # psill folded into the weights: prediction = rho(h / len) . (psill * a_w) + a_mu.
-        self._a_rho = self._a_w * self._psill[:, None]
+        self._a_rho = np.ascontiguousarray(self._a_w * self._psill[:, None])
 
     # ------------------------------------------------------------------ predict
 
     def _predict_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        if len(X) == 1:
-            return self._predict_one(X[0])[None, :]
-        out = np.empty((len(X), 3))
-        for s in range(0, len(X), _CHUNK):
-            h = cdist(X[s : s + _CHUNK], self._X_train)
-            for kind, axes in self._groups:
-                for i in axes:
-                    rho = correlation(kind, h * self._inv_len[i])
-                    out[s : s + _CHUNK, i] = rho @ self._a_rho[i] + self._a_mu[i]
-        return out
-
-    def _predict_one(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        # Hot path of /compensate: numpy only, no scipy, one pass per kind present.
-        diff = self._X_train - x
-        h = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        out = self._a_mu.copy()
-        for kind, axes in self._groups:
-            t = np.multiply.outer(self._inv_len[axes], h)
-            rho = correlation(kind, t)
-            out[axes] += np.einsum("kn,kn->k", rho, self._a_rho[axes])
-        return out
+        # The compiled dual-form loop (app.compensation.kernels), one pass over the samples
+        # per query: faster than cdist + correlation for one query and for 10k.
+        return kernels.kriging_predict(
+            self._X_train,
+            np.ascontiguousarray(X),
+            self._kind_codes,
+            self._inv_len,
+            self._a_rho,
+            self._a_mu,
+        )
 
     # ------------------------------------------------------------------ state
 

@@ -17,11 +17,11 @@ own position is reached to the same 1e-9 mm.
 
 Cost. :func:`solve_batch` runs the closed form vectorised over the whole batch and verifies
 (and where needed refines) only each pose's chosen branch. :func:`solve` on exact Pieper
-rows runs the same closed form in plain Python floats (numpy's per-call overhead on
-1-element arrays dominates otherwise) and falls back to the vectorised path when the chosen
-branch needs refinement; a test holds the two paths to the same answers and refusals. At
-theta_5 = 0 only theta_4 +- theta_6 is defined: both paths split it with theta_4 = 0 (or
-180 for the flipped branch).
+rows runs the same closed form compiled by numba (:mod:`app.kinematics.ik_kernels`:
+numpy's per-call overhead on 1-element arrays dominates otherwise) and falls back to the
+vectorised path when the chosen branch needs refinement; a test holds the two paths to the
+same answers and refusals. At theta_5 = 0 only theta_4 +- theta_6 is defined: both paths
+split it with theta_4 = 0 (or 180 for the flipped branch).
 
 Numerical branch (robots without a spherical wrist: URDF models, a UR10): the same LM
 iteration run from the seed (or home) and, when that does not converge, from a fixed
@@ -54,7 +54,6 @@ from __future__ import annotations
 
 import math
 import weakref
-from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import product
 
@@ -63,6 +62,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 from scipy.stats import qmc
 
+from app.kinematics import ik_kernels as kernels
 from app.kinematics.dh import RobotKinematics, dh_transforms
 from app.kinematics.model import KinematicModel
 from app.kinematics.poses import invert
@@ -198,20 +198,8 @@ def _structure(model: KinematicModel) -> _Pieper | None:
 # ---------------------------------------------------------------------------- closed form
 
 
-_WRIST_LOCK = 1e-12
-"""Below this sin(theta5) the wrist split theta4 / theta6 is fixed by :func:`_wrist_lock`."""
-
-
-def _wrist_lock(n00: float, n10: float, n22: float, ws: float) -> tuple[float, float, float]:
-    """ZYZ angles (theta4-like, b, f) of N = Rz(t4) Ry(b) Rz(f) when sin b = 0.
-
-    Only t4 + f (b = 0) or t4 - f (b = pi) is defined: branch ws = +1 takes t4 = 0, branch
-    ws = -1 the equivalent (pi, -b, f + pi), so both IK paths agree on singular poses."""
-    if n22 > 0.0:
-        f, b = math.atan2(n10, n00), 0.0
-    else:
-        f, b = math.atan2(n10, -n00), math.pi
-    return (0.0, b, f) if ws > 0 else (math.pi, -b, f + math.pi)
+_WRIST_LOCK = kernels.WRIST_LOCK
+"""Below this sin(theta5) the wrist split theta4 / theta6 is fixed (see ``_analytic``)."""
 
 
 def _rz(t: NDArray) -> NDArray:
@@ -265,7 +253,8 @@ def _analytic(P: _Pieper, B_T_W: NDArray[np.float64]) -> tuple[NDArray, NDArray,
     f = np.arctan2(ws * N[..., 2, 1][..., None], -ws * N[..., 2, 0][..., None])
     lock = np.hypot(N[..., 0, 2], N[..., 1, 2]) < _WRIST_LOCK
     if np.any(lock):
-        # Wrist axes aligned: only theta4 +- theta6 is defined; split it as in _wrist_lock.
+        # Wrist axes aligned: only theta4 +- theta6 is defined; split it as the compiled
+        # kernel does (ik_kernels._wrist): theta4 = 0, or 180 on the flipped branch.
         up = N[..., 2, 2] > 0.0
         f0 = np.where(
             up, np.arctan2(N[..., 1, 0], N[..., 0, 0]), np.arctan2(N[..., 1, 0], -N[..., 0, 0])
@@ -661,9 +650,9 @@ def solve(
     if T.shape != (4, 4):
         raise ValueError("solve takes one 4x4 pose; use solve_batch for many")
     if seed_joints_deg is not None or (status is None and turn is None):
-        P = _structure(model)
-        if P is not None and P.exact:
-            q1 = _solve_one_pieper(model, P, T, tool, seed_joints_deg, singularity_tol_deg)
+        consts = _kernel_consts(model)
+        if consts is not None:
+            q1 = _solve_one_pieper(model, consts, T, tool, seed_joints_deg, singularity_tol_deg)
             if q1 is not None:
                 return q1
         q, codes, meas = _solve_batch(model, T[None], tool, seed_joints_deg, singularity_tol_deg)
@@ -700,250 +689,67 @@ def solve(
     return sols[i]
 
 
-@dataclass(frozen=True)
-class _Floats:
-    """Plain-float constants of the single-pose closed form of one model (built once)."""
-
-    P: _Pieper
-    lo: tuple[float, ...]
-    hi: tuple[float, ...]
-    sc: tuple[float, ...]
-    sh: tuple[float, ...]
-    inv_base: list[list[float]] | None  # None: base_T_0 is the identity
-    z5: tuple[float, float, float]
-    Gt: list[list[float]]  # R_gamma6^T
-    Rx1: list[list[float]]
-    Rx3: list[list[float]]
+_KERNEL_CACHE: weakref.WeakKeyDictionary[
+    KinematicModel, tuple[NDArray[np.float64], NDArray[np.float64]] | None
+] = weakref.WeakKeyDictionary()
+_EYE4 = np.eye(4)
+_EYE4.setflags(write=False)
 
 
-_FLOATS_CACHE: weakref.WeakKeyDictionary[KinematicModel, _Floats] = weakref.WeakKeyDictionary()
-
-
-def _floats(model: KinematicModel, P: _Pieper) -> _Floats:
+def _kernel_consts(model: KinematicModel) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """The compiled closed form's constants ``(K, CH)`` of an exact Pieper model whose joints
+    all turn about z (:func:`app.kinematics.ik_kernels.pack`), else None; built once."""
     try:
-        return _FLOATS_CACHE[model]
+        return _KERNEL_CACHE[model]
     except KeyError:
-        inv = np.asarray(P.inv_base_T_0, dtype=float)
-        F = _FLOATS_CACHE[model] = _Floats(
-            P=P,
-            lo=tuple(model.limits_deg[:, 0].tolist()),
-            hi=tuple(model.limits_deg[:, 1].tolist()),
-            sc=tuple(model._scale.tolist()),
-            sh=tuple(model._shift.tolist()),
-            inv_base=None if np.array_equal(inv, np.eye(4)) else inv.tolist(),
-            z5=tuple(P.z5_in_6.tolist()),
-            Gt=P.R_gamma6.T.tolist(),
-            Rx1=P.Rx1.tolist(),
-            Rx3=P.Rx3.tolist(),
-        )
-        return F
+        P = _structure(model)
+        ch = model._chain
+        consts = None
+        if P is not None and P.exact and ch.all_z:
+            consts = kernels.pack(
+                pieper=P,
+                limits_deg=model.limits_deg,
+                scale=model._scale,
+                shift=model._shift,
+                chain_rot=ch.rot,
+                chain_trans=ch.trans,
+                tip=ch.tip,
+            )
+        _KERNEL_CACHE[model] = consts
+        return consts
 
 
-def _wrist_target(
-    F: _Floats, T: NDArray, tool: ArrayLike | None
-) -> tuple[list[list[float]], list[float], float, tuple[float, float, float], list[list[float]]]:
-    """{W} target of a TCP pose in plain floats: R_W, p_W (base frame), the tool lever (mm),
-    the wrist centre in frame 0 and M6 = R6 . R_gamma6^T (so that N = R3^T M6)."""
-    Tl = T.tolist()
-    RT = [Tl[0][:3], Tl[1][:3], Tl[2][:3]]
-    pT = [Tl[0][3], Tl[1][3], Tl[2][3]]
-    if tool is None:
-        RW, pW, lever = RT, pT, 0.0
-    else:
-        tl = np.asarray(tool, dtype=float).tolist()
-        Rt = [tl[0][:3], tl[1][:3], tl[2][:3]]
-        pt = [tl[0][3], tl[1][3], tl[2][3]]
-        # W = T . tool^-1: R_W = R_T R_t^T, p_W = p_T - R_W p_t
-        RW = [[RT[i][0] * Rt[j][0] + RT[i][1] * Rt[j][1] + RT[i][2] * Rt[j][2] for j in range(3)]
-              for i in range(3)]  # fmt: skip
-        pW = [pT[i] - (RW[i][0] * pt[0] + RW[i][1] * pt[1] + RW[i][2] * pt[2]) for i in range(3)]
-        lever = math.sqrt(pt[0] * pt[0] + pt[1] * pt[1] + pt[2] * pt[2])
-    if F.inv_base is None:
-        R6, p6 = RW, pW
-    else:
-        B = F.inv_base
-        R6 = [[B[i][0] * RW[0][j] + B[i][1] * RW[1][j] + B[i][2] * RW[2][j] for j in range(3)]
-              for i in range(3)]  # fmt: skip
-        p6 = [B[i][0] * pW[0] + B[i][1] * pW[1] + B[i][2] * pW[2] + B[i][3] for i in range(3)]
-    z5, d6 = F.z5, F.P.d6
-    pw = tuple(p6[i] - d6 * (R6[i][0] * z5[0] + R6[i][1] * z5[1] + R6[i][2] * z5[2])
-               for i in range(3))  # fmt: skip
-    return RW, pW, lever, pw, _mm3(R6, F.Gt)  # type: ignore[return-value]
-
-
-def _shoulders(F: _Floats, pw: tuple[float, float, float]) -> tuple[float, ...] | None:
-    """The two theta1 of the wrist centre, or None when it is closer to A1 than the offset."""
-    P = F.P
-    rho2 = pw[0] * pw[0] + pw[1] * pw[1]
-    k = -P.offset / (P.s_al1 * math.sqrt(rho2)) if rho2 > 0.0 else math.inf
-    if abs(k) > 1.0:
-        return None
-    asn, psi = math.asin(k), math.atan2(pw[1], pw[0])
-    return (psi - asn, psi - math.pi + asn)
-
-
-def _arm(
-    F: _Floats, t1: float, pw: tuple[float, float, float]
-) -> tuple[list[list[float]], float, float, float] | None:
-    """For one theta1: Rz(t1) Rx1, the elbow cosine C, y1 and x1 (None beyond reach)."""
-    P = F.P
-    c1, s1 = math.cos(t1), math.sin(t1)
-    x1 = c1 * pw[0] + s1 * pw[1] - P.a1
-    y1 = P.s_al1 * (pw[2] - P.d1)
-    C = (x1 * x1 + y1 * y1 - P.a2 * P.a2 - P.r3 * P.r3) / (2.0 * P.a2 * P.r3)
-    if abs(C) > 1.0:
-        return None
-    Rx1 = F.Rx1
-    A = [[c1 * Rx1[0][j] - s1 * Rx1[1][j] for j in range(3)],
-         [s1 * Rx1[0][j] + c1 * Rx1[1][j] for j in range(3)],
-         Rx1[2]]  # fmt: skip  # Rz(t1) Rx1
-    return A, C, x1, y1
-
-
-def _elbow_angles(F: _Floats, x1: float, y1: float, e_ang: float) -> tuple[float, float]:
-    """theta2 and theta3 of one elbow choice."""
-    P = F.P
-    t3 = e_ang - P.phi3
-    t2 = math.atan2(y1, x1) - math.atan2(P.r3 * math.sin(e_ang), P.a2 + P.r3 * math.cos(e_ang))
-    return t2, t3
-
-
-def _wrist_rotation(
-    F: _Floats, A: list[list[float]], t2: float, t3: float, M6: list[list[float]]
-) -> tuple[float, ...]:
-    """The N = R3^T M6 entries (n00, n10, n02, n12, n20, n21, n22) the ZYZ split reads."""
-    Rx3 = F.Rx3
-    c23, s23 = math.cos(t2 + t3), math.sin(t2 + t3)
-    B = [[c23 * Rx3[0][j] - s23 * Rx3[1][j] for j in range(3)],
-         [s23 * Rx3[0][j] + c23 * Rx3[1][j] for j in range(3)],
-         Rx3[2]]  # fmt: skip  # Rz(t2 + t3) Rx3
-    R3 = _mm3(A, B)
-    return tuple(
-        R3[0][i] * M6[0][j] + R3[1][i] * M6[1][j] + R3[2][i] * M6[2][j]
-        for i, j in ((0, 0), (1, 0), (0, 2), (1, 2), (2, 0), (2, 1), (2, 2))
-    )
-
-
-def _wrist(F: _Floats, n: tuple[float, ...], ws: float) -> tuple[float, float, float]:
-    """theta4, theta5, theta6 of wrist branch ws = +-1 (ZYZ split of N)."""
-    n00, n10, n02, n12, n20, n21, n22 = n
-    sb = math.hypot(n02, n12)
-    if sb < _WRIST_LOCK:
-        t4, b, f = _wrist_lock(n00, n10, n22, ws)
-    else:
-        t4 = math.atan2(ws * n12, ws * n02)
-        b = math.atan2(ws * sb, n22)
-        f = math.atan2(ws * n21, -ws * n20)
-    return t4, -F.P.s_al4 * b, F.P.c_gamma * f
-
-
-def _verify_floats(
-    model: KinematicModel,
-    F: _Floats,
-    q: list[float],
-    RW: list[list[float]],
-    pW: list[float],
-    lever: float,
-) -> bool:
-    """The configuration reaches the {W} target on the model (pinocchio FK) within
-    REFINE_TOL_MM (TCP-equivalent: position + lever x rotation angle, as _pose_error)."""
-    th = np.array([q[j] * F.sc[j] + F.sh[j] for j in range(6)])
-    Tq = model._fk_theta_single(th).tolist()
-    dp = math.sqrt(sum((pW[i] - Tq[i][3]) ** 2 for i in range(3)))
-    # M = R_W . Rq^T; its angle atan2(|vee(M - M^T)| / 2, (tr M - 1) / 2) (as _rotvec)
-    M = [[RW[i][0] * Tq[j][0] + RW[i][1] * Tq[j][1] + RW[i][2] * Tq[j][2] for j in range(3)]
-         for i in range(3)]  # fmt: skip
-    vx, vy, vz = M[2][1] - M[1][2], M[0][2] - M[2][0], M[1][0] - M[0][1]
-    s = 0.5 * math.sqrt(vx * vx + vy * vy + vz * vz)
-    dw = math.atan2(s, 0.5 * (M[0][0] + M[1][1] + M[2][2] - 1.0))
-    return dp + lever * dw <= REFINE_TOL_MM
-
-
-def _shoulder_measure(F: _Floats, pw: tuple[float, float, float]) -> float:
-    P = F.P
-    rho2 = pw[0] * pw[0] + pw[1] * pw[1]
-    return math.sqrt(max(rho2 - P.offset**2, 0.0)) / (abs(P.a2) + P.r3)
+def _tool4(tool: ArrayLike | None) -> NDArray[np.float64]:
+    return _EYE4 if tool is None else np.ascontiguousarray(tool, dtype=float)
 
 
 def _solve_one_pieper(
     model: KinematicModel,
-    P: _Pieper,
+    consts: tuple[NDArray[np.float64], NDArray[np.float64]],
     T: NDArray,
     tool: ArrayLike | None,
     seed_joints_deg: ArrayLike | None,
     tol_deg: float,
 ) -> NDArray | None:
-    """:func:`solve` for one pose of an exact Pieper robot in plain Python floats.
-
-    The same closed form, branch order, configuration choice and refusals as the
-    vectorised path (tests compare the two), at a fraction of the per-call cost of numpy
-    on 1-element arrays. Returns ``None`` when the chosen branch needs refinement, which
-    the vectorised path then does; raises :class:`IKError` for refusals.
-    """
-    F = _floats(model, P)
-    RW, pW, lever, pw, M6 = _wrist_target(F, T, tool)
-    lo, hi, sc, sh = F.lo, F.hi, F.sc, F.sh
-    seed = model.home_deg if seed_joints_deg is None else np.asarray(seed_joints_deg, float)
-    seed = seed.reshape(6).tolist()
-    exists = False
-    best: tuple[float, list[float], list[float], float] | None = None
-    shoulders = _shoulders(F, pw)
-
-    def partial(th: Sequence[float], upto: int) -> float | None:
-        # squared distance of axes 0..upto-1 to the seed, None when one leaves the limits
-        d = 0.0
-        for j in range(upto):
-            v = _nearest_turn_scalar((th[j] - sh[j]) / sc[j], seed[j], lo[j], hi[j])
-            if v is None:
-                return None
-            d += (v - seed[j]) ** 2
-        return d
-
-    for t1 in shoulders or ():
-        # A subtree whose first axes alone are out of the limits, or already farther from
-        # the seed than the best branch, cannot be chosen: skip its trigonometry.
-        d1 = partial((t1,), 1)
-        if d1 is None or (best is not None and d1 >= best[0]):
-            exists = exists or _arm(F, t1, pw) is not None
-            continue
-        arm = _arm(F, t1, pw)
-        if arm is None:
-            continue
-        A, C, x1, y1 = arm
-        sq = math.sqrt(1.0 - C * C)
-        for e_ang in (math.atan2(sq, C), math.atan2(-sq, C)):
-            t2, t3 = _elbow_angles(F, x1, y1, e_ang)
-            exists = True  # both wrist branches exist for every elbow
-            d3 = partial((t1, t2, t3), 3)
-            if d3 is None or (best is not None and d3 >= best[0]):
-                continue
-            n = _wrist_rotation(F, A, t2, t3, M6)
-            for ws in (1.0, -1.0):
-                th = [t1, t2, t3, *_wrist(F, n, ws)]
-                q, dist = [], 0.0
-                bound = math.inf if best is None else best[0]
-                for j in range(6):
-                    v = _nearest_turn_scalar((th[j] - sh[j]) / sc[j], seed[j], lo[j], hi[j])
-                    if v is None:
-                        break
-                    q.append(v)
-                    dist += (v - seed[j]) ** 2
-                    if dist >= bound:  # cannot beat the best any more (strict < below)
-                        break
-                else:
-                    if dist < bound:
-                        best = (dist, q, th, e_ang)
-    if best is None:
-        code = "joint_limits" if exists else "unreachable"
-        raise IKError(code, _detail(code, tol_deg, math.nan))
-    _, q, th, e_ang = best
-    # Verify the chosen branch on the model (pinocchio); refinement is the batch path's job.
-    if not _verify_floats(model, F, q, RW, pW, lever):
+    """:func:`solve` for one pose of an exact Pieper robot, by the compiled closed form
+    (:func:`app.kinematics.ik_kernels.solve_seeded`: the vectorised path's branch order,
+    configuration choice and refusals; tests compare the two). Returns ``None`` when the
+    chosen branch needs refinement, which the vectorised path then does; raises
+    :class:`IKError` for refusals."""
+    K, CH = consts
+    seed = model.home_deg if seed_joints_deg is None else seed_joints_deg
+    seed = np.ascontiguousarray(seed, dtype=float).reshape(6)
+    status, q, meas = kernels.solve_seeded(
+        K, CH, np.ascontiguousarray(T, dtype=float), _tool4(tool), seed, REFINE_TOL_MM
+    )
+    if status == kernels.FALLBACK:
         return None
-    meas = min(abs(math.sin(th[4])), abs(math.sin(e_ang)), _shoulder_measure(F, pw))
+    if status != kernels.OK:
+        code = "joint_limits" if status == kernels.JOINT_LIMITS else "unreachable"
+        raise IKError(code, _detail(code, tol_deg, math.nan))
     if meas < math.sin(math.radians(tol_deg)):
         raise IKError("near_singularity", _detail("near_singularity", tol_deg, meas))
-    return np.asarray(q)
+    return q
 
 
 NEAR_MAX_MOVE_DEG = 0.1
@@ -963,11 +769,12 @@ class FixedOrientationIK:
     :meth:`solve_near` answers exactly as ``solve(model, T, tool, seed_joints_deg=seed)``
     with ``T`` = this orientation at ``position`` (same configuration, same refusals). On
     exact Pieper rows it solves only the branch that continues the seed (theta1, elbow and
-    wrist choices nearest to it) in plain floats, the wrist target being an affine function
-    of the TCP position; it falls back to :func:`solve` whenever that cannot be shown to
-    be solve's answer: the move exceeds ``NEAR_MAX_MOVE_DEG``, the branch leaves the joint
-    limits or is missing, the closed form does not verify on the model (pinocchio FK), or
-    the robot has no exact Pieper rows.
+    wrist choices nearest to it) by the compiled closed form
+    (:func:`app.kinematics.ik_kernels.continue_branch`), the wrist target being an affine
+    function of the TCP position; it falls back to :func:`solve` whenever that cannot be
+    shown to be solve's answer: the move exceeds ``NEAR_MAX_MOVE_DEG``, the branch leaves
+    the joint limits or is missing, the closed form does not verify on the model's joint
+    placements, or the robot has no exact Pieper rows.
     """
 
     def __init__(
@@ -985,44 +792,31 @@ class FixedOrientationIK:
         self.tool = None if tool is None else np.asarray(tool, dtype=float)
         self.tol_deg = singularity_tol_deg
         self._sin_tol = math.sin(math.radians(singularity_tol_deg))
-        P = _structure(model)
-        self._F = _floats(model, P) if P is not None and P.exact else None
-        if self._F is None:
+        self._consts = _kernel_consts(model)
+        if self._consts is None:
             return
-        F = self._F
-        RW, pW, lever, pw, M6 = _wrist_target(F, self.T, self.tool)
-        p0 = self.T[:3, 3].tolist()
-        self._RW, self._M6, self._lever = RW, M6, lever
-        # p_W = p + dW and pw = A p + k (A: rotation of base_T_0^-1), both constant here.
-        self._dW = [pW[i] - p0[i] for i in range(3)]
-        A = [row[:3] for row in F.inv_base] if F.inv_base is not None else None
-        self._A = A
-        Ap0 = p0 if A is None else [sum(A[i][j] * p0[j] for j in range(3)) for i in range(3)]
-        self._k = [pw[i] - Ap0[i] for i in range(3)]
+        self._F = kernels.fixed_orientation(self._consts[0], self.T, _tool4(self.tool))
 
     def solve_near(self, position_mm: ArrayLike, seed_joints_deg: ArrayLike) -> NDArray[np.float64]:
         """Joints (6,) deg for this orientation at ``position_mm`` (3,), configuration
         nearest to ``seed_joints_deg``; raises :class:`IKError` like :func:`solve`."""
-        F = self._F
-        if F is not None:
-            p = np.asarray(position_mm, dtype=float).tolist()
-            seed = np.asarray(seed_joints_deg, dtype=float).tolist()
-            A, k = self._A, self._k
-            Ap = p
-            if A is not None:
-                Ap = [A[i][0] * p[0] + A[i][1] * p[1] + A[i][2] * p[2] for i in range(3)]
-            pw = (Ap[0] + k[0], Ap[1] + k[1], Ap[2] + k[2])
-            got = _continue_branch(F, seed, pw, self._M6)
-            if got is not None:
-                q, th, e_ang = got
-                pW = [p[i] + self._dW[i] for i in range(3)]
-                if _verify_floats(self.model, F, q, self._RW, pW, self._lever):
-                    meas = min(abs(math.sin(th[4])), abs(math.sin(e_ang)), _shoulder_measure(F, pw))
-                    if meas < self._sin_tol:
-                        raise IKError(
-                            "near_singularity", _detail("near_singularity", self.tol_deg, meas)
-                        )
-                    return np.array(q)
+        if self._consts is not None:
+            K, CH = self._consts
+            status, q, meas = kernels.continue_fixed(
+                K,
+                CH,
+                self._F,
+                np.asarray(position_mm, dtype=float),
+                np.asarray(seed_joints_deg, dtype=float),
+                NEAR_MAX_MOVE_DEG,
+                REFINE_TOL_MM,
+            )
+            if status == kernels.OK:
+                if meas < self._sin_tol:
+                    raise IKError(
+                        "near_singularity", _detail("near_singularity", self.tol_deg, meas)
+                    )
+                return q
         T = self.T.copy()
         T[:3, 3] = position_mm
         return solve(
@@ -1052,74 +846,6 @@ def solve_near(
     )
 
 
-def _wrap_pi(x: float) -> float:
-    return (x + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _continue_branch(
-    F: _Floats,
-    seed: list[float],
-    pw: tuple[float, float, float],
-    M6: list[list[float]],
-) -> tuple[list[float], list[float], float] | None:
-    """The branch nearest to the seed (axis deg), its axis values (turns nearest to the
-    seed), theta and elbow angle; None when it is not certainly solve's choice."""
-    sc, sh = F.sc, F.sh
-    st = [seed[j] * sc[j] + sh[j] for j in range(6)]
-    shoulders = _shoulders(F, pw)
-    if shoulders is None:
-        return None
-    t1a, t1b = shoulders
-    t1 = t1a if abs(_wrap_pi(t1a - st[0])) <= abs(_wrap_pi(t1b - st[0])) else t1b
-    arm = _arm(F, t1, pw)
-    if arm is None:
-        return None
-    A, C, x1, y1 = arm
-    sq = math.sqrt(1.0 - C * C)
-    want = st[2] + F.P.phi3
-    ea, eb = math.atan2(sq, C), math.atan2(-sq, C)
-    e_ang = ea if abs(_wrap_pi(ea - want)) <= abs(_wrap_pi(eb - want)) else eb
-    t2, t3 = _elbow_angles(F, x1, y1, e_ang)
-    n = _wrist_rotation(F, A, t2, t3, M6)
-    wa, wb = _wrist(F, n, 1.0), _wrist(F, n, -1.0)
-    da = _wrap_pi(wa[0] - st[3]) ** 2 + _wrap_pi(wa[1] - st[4]) ** 2 + _wrap_pi(wa[2] - st[5]) ** 2
-    db = _wrap_pi(wb[0] - st[3]) ** 2 + _wrap_pi(wb[1] - st[4]) ** 2 + _wrap_pi(wb[2] - st[5]) ** 2
-    th = [t1, t2, t3, *(wa if da <= db else wb)]
-    q, dist = [], 0.0
-    lo, hi = F.lo, F.hi
-    for j in range(6):
-        v = _nearest_turn_scalar((th[j] - sh[j]) / sc[j], seed[j], lo[j], hi[j])
-        if v is None:
-            return None
-        q.append(v)
-        dist += (v - seed[j]) ** 2
-    if dist > NEAR_MAX_MOVE_DEG**2:
-        return None
-    return q, th, e_ang
-
-
-def _mm3(A: list[list[float]], B: list[list[float]]) -> list[list[float]]:
-    """3x3 matrix product on nested lists (plain floats are faster than numpy here)."""
-    return [
-        [A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)]
-        for i in range(3)
-    ]
-
-
-def _nearest_turn_scalar(q: float, ref: float, lo: float, hi: float) -> float | None:
-    """Scalar :func:`_nearest_turn`: q + k 360 inside [lo, hi] nearest to ref, or None."""
-    base = ref + ((q - ref + 180.0) % 360.0 - 180.0)
-    if lo - 1e-9 <= base <= hi + 1e-9:
-        # |base - ref| <= 180 <= the distance of every other turn: the loop's first pick.
-        return min(max(base, lo), hi)
-    best, best_d = None, math.inf
-    for turn in (360.0, -360.0, 720.0, -720.0):
-        v = base + turn
-        if lo - 1e-9 <= v <= hi + 1e-9 and abs(v - ref) < best_d:
-            best, best_d = min(max(v, lo), hi), abs(v - ref)
-    return best
-
-
 def _detail(code: str, tol_deg: float, measure: float) -> str:
     return {
         "unreachable": "no joint configuration reaches the pose",
@@ -1145,8 +871,36 @@ def solve_batch(
     only the chosen configuration of each pose is verified, refined where needed and
     checked for singularity.
     """
-    q, codes, _ = _solve_batch(model, base_T_tool, tool, seed_joints_deg, singularity_tol_deg)
+    consts = _kernel_consts(model)
+    T = np.asarray(base_T_tool, dtype=float)
+    if consts is None or T.ndim != 3:
+        q, codes, _ = _solve_batch(model, T, tool, seed_joints_deg, singularity_tol_deg)
+        return q, codes
+    # Exact Pieper rows: the compiled closed form per pose; the poses it cannot certify
+    # (their chosen branch needs refinement) take the vectorised path.
+    m = T.shape[0]
+    seed = seed_joints_deg if seed_joints_deg is not None else model.home_deg
+    seeds = np.ascontiguousarray(np.broadcast_to(np.asarray(seed, dtype=float), (m, 6)))
+    status, q, meas = kernels.solve_seeded_batch(
+        consts[0], consts[1], np.ascontiguousarray(T), _tool4(tool), seeds, REFINE_TOL_MM
+    )
+    sing = (status == kernels.OK) & (meas < math.sin(math.radians(singularity_tol_deg)))
+    codes: list[str | None] = [None] * m
+    for i in np.flatnonzero((status != kernels.OK) | sing):
+        codes[i] = _KERNEL_CODES.get(int(status[i]), "near_singularity")
+        q[i] = np.nan
+    redo = np.flatnonzero(status == kernels.FALLBACK)
+    if redo.size:
+        q[redo], codes_redo, _ = _solve_batch(
+            model, T[redo], tool, seeds[redo], singularity_tol_deg
+        )
+        for i, code in zip(redo, codes_redo, strict=True):
+            codes[i] = code
     return q, codes
+
+
+# Refusal codes of the compiled kernels' statuses (OK with a small measure: near_singularity).
+_KERNEL_CODES = {kernels.UNREACHABLE: "unreachable", kernels.JOINT_LIMITS: "joint_limits"}
 
 
 def _select(

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import threading
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
@@ -59,25 +59,22 @@ class RefusalError(ProblemError):
         super().__init__(422, detail, code=code, title="Compensation refused")
 
 
-Predict = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
-
-
 @dataclass(frozen=True)
 class Route:
-    """What answers one pose: the model's tool Tm, its error predictor and guard.
-
-    ``predict``/``distance`` take one configuration (q (6,) deg, c (3,) mm) or stacks
-    (m, 6), (m, 3); ``distance`` returns (m,) input-space distances to the training data.
-    """
+    """What answers one pose: the model's tool Tm and the error model (its predictor and
+    extrapolation guard: ``predict_one``/``extrapolation_distance_one`` for one configuration
+    (q (6,) deg, c (3,) mm), ``predict``/``extrapolation_distance`` for stacks)."""
 
     region: str | None
     Tm: NDArray[np.float64]
     tool_change: NDArray[np.float64] | None
-    predict: Predict
-    distance: Predict
+    model: ErrorModel
     threshold: float
     tool_change_pose: dict[str, float] | None = None
     """``tool_change`` as an answer pose (computed once)."""
+    reads_joints: bool = True
+    """False for models whose input is the nominal xyz: the error then depends on the
+    command ``c`` alone and the fixed point needs no IK until its answer."""
 
 
 @dataclass
@@ -130,10 +127,10 @@ def _make_route(
         region=region,
         Tm=Tm,
         tool_change=change,
-        predict=model.predict,
-        distance=model.extrapolation_distance,
+        model=model,
         threshold=model.extrapolation_threshold,
         tool_change_pose=None if change is None else _pose_out(change),
+        reads_joints=model.input_space != "xyz",
     )
 
 
@@ -319,9 +316,9 @@ def compensate_one(
         ik = FixedOrientationIK(kin, TD, Tm)  # TD's orientation at every c
         step = math.inf
         for iterations in range(1, MAX_ITER + 1):
-            if iterations > 1:
+            if iterations > 1 and rt.reads_joints:
                 q = ik.solve_near(c, q)
-            e = rt.predict(q, c)
+            e = rt.model.predict_one(q, c)
             c_new = p - e
             d = c_new - c
             step = math.sqrt(float(d @ d))
@@ -330,11 +327,11 @@ def compensate_one(
                 break
         else:
             raise _not_converged(step)
-        # joints of the final command (the step above solved q for the previous c)
+        # joints of the final command (the loop solved q for an earlier c)
         q = ik.solve_near(c, q)
     except IKError as exc:
         raise _ik_refusal(exc) from None
-    dist = float(rt.distance(q, c)[0])
+    dist = rt.model.extrapolation_distance_one(q, c)
     if dist > rt.threshold:
         raise _extrapolation(dist, rt.threshold)
     correction = c - p
@@ -446,7 +443,7 @@ def _batch_route(
         sel = sel[alive[sel]]
         if sel.size == 0:
             break
-        e_new = np.asarray(rt.predict(q[sel], c[sel]), dtype=float).reshape(-1, 3)
+        e_new = np.asarray(rt.model.predict(q[sel], c[sel]), dtype=float).reshape(-1, 3)
         c_new = p[rows[sel]] - e_new
         step[sel] = np.linalg.norm(c_new - c[sel], axis=1)
         c[sel], e[sel], iters[sel] = c_new, e_new, it
@@ -461,7 +458,7 @@ def _batch_route(
     sel = sel[alive[sel]]
     if sel.size == 0:
         return
-    dist = np.asarray(rt.distance(q[sel], c[sel]), dtype=float).reshape(-1)
+    dist = np.asarray(rt.model.extrapolation_distance(q[sel], c[sel]), dtype=float).reshape(-1)
     corr = c[sel] - p[rows[sel]]
     norms = np.linalg.norm(corr, axis=1)
     limit = prep.correction_limit_mm
@@ -532,3 +529,44 @@ def compensate_batch(
             _batch_route(prep, prep.routes[k], TD, P[:, :3], rows, P[:, 3:], out)
     assert all(o is not None for o in out)
     return out  # type: ignore[return-value]
+
+
+_WARM_LOCK = threading.Lock()
+_warm_s: float | None = None
+
+
+def warm_up_kernels() -> float:
+    """Compile (or load from numba's cache) every compiled kernel of the hot path, once per
+    process; returns the seconds that took.
+
+    A fresh install compiles them in tens of seconds, a cached start in about a second: the
+    service runs this at start-up, off the event loop, so that no /compensate request
+    pays for it (the Docker image runs it at build time)."""
+    global _warm_s
+    with _WARM_LOCK:
+        if _warm_s is None:
+            _warm_s = _warm_up()
+        return _warm_s
+
+
+def _warm_up() -> float:
+    import time
+
+    from app.compensation import kernels as comp_kernels
+    from app.kinematics.presets import PRESETS
+
+    t = time.perf_counter()
+    preset = PRESETS["kuka-kr210-r2700"]
+    kin = KinematicModel(preset.kinematics)
+    tool = poses.pose_to_matrix(preset.default_tool)
+    q = np.array([10.0, -80.0, 100.0, 20.0, 30.0, 40.0])
+    T = kin.fk(q, tool)
+    solve(kin, T, tool, seed_joints_deg=q)
+    FixedOrientationIK(kin, T, tool).solve_near(T[:3, 3], q)
+    solve_batch(kin, T[None], tool)
+    X = np.zeros((2, 6))
+    comp_kernels.kriging_predict(
+        X, X, np.zeros(3, dtype=np.int64), np.ones(3), np.ones((3, 2)), np.zeros(3)
+    )
+    comp_kernels.nearest_distance(X, X)
+    return time.perf_counter() - t

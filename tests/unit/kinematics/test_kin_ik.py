@@ -352,8 +352,9 @@ def test_home_choice_follows_model_home(preset_models):
 
 @pytest.mark.parametrize("name", PRESET_NAMES)
 def test_single_call_path_equals_vectorised_path(preset_models, random_configs, name):
-    """solve() on exact Pieper rows runs a plain-float closed form; it must choose and
-    refuse exactly like solve_batch (the vectorised closed form) on the same poses."""
+    """solve() and solve_batch() on exact Pieper rows run the compiled closed form
+    (ik_kernels); both must choose and refuse exactly like the vectorised closed form
+    (ik._solve_batch) on the same poses."""
     model, tool = preset_models[name]
     robot = PRESETS[name].kinematics
     Q = random_configs(robot, 300, seed=11)
@@ -363,7 +364,10 @@ def test_single_call_path_equals_vectorised_path(preset_models, random_configs, 
     T = fk_dh(robot, Q, tool)
     T[-10:, :3, 3] *= 3.0  # unreachable
     for seed_arg in (None, seeds):
-        qb, codes = ik.solve_batch(model, T, tool, seed_joints_deg=seed_arg)
+        qv, codes, _ = ik._solve_batch(model, T, tool, seed_arg, ik.SINGULARITY_TOL_DEG)
+        qb, codes_b = ik.solve_batch(model, T, tool, seed_joints_deg=seed_arg)
+        assert codes_b == codes
+        np.testing.assert_allclose(qb, qv, atol=1e-9, rtol=0)  # NaN rows where refused
         for i in range(len(T)):
             seed = None if seed_arg is None else seed_arg[i]
             try:
@@ -372,5 +376,5 @@ def test_single_call_path_equals_vectorised_path(preset_models, random_configs, 
                 got, code = None, err.code
             assert code == codes[i]
             if code is None:
-                np.testing.assert_allclose(got, qb[i], atol=1e-9, rtol=0)
+                np.testing.assert_allclose(got, qv[i], atol=1e-9, rtol=0)
     assert {"near_singularity", "unreachable", None} <= set(codes)

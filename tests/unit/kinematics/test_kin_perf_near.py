@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.kinematics import ik
+from app.kinematics import ik, ik_kernels
 from app.kinematics.dh import fk_dh
 from app.kinematics.presets import PRESETS
 
@@ -55,8 +55,8 @@ def test_solve_near_equals_seeded_solve(preset_models, random_configs, name):
 
 
 def test_nearest_turn_scalar_equals_vectorised(preset_models):
-    """The scalar turn choice (fast path returns the nearest representative when inside)
-    equals the vectorised _nearest_turn on values around every limit."""
+    """The compiled scalar turn choice (fast path returns the nearest representative when
+    inside) equals the vectorised _nearest_turn on values around every limit."""
     model, _ = preset_models["kuka-kr500-2830"]
     rng = np.random.default_rng(5)
     for _ in range(300):
@@ -65,8 +65,9 @@ def test_nearest_turn_scalar_equals_vectorised(preset_models):
         want = ik._nearest_turn(model, q, ref)
         for j in range(model.n_joints):
             lo, hi = model.limits_deg[j]
-            got = ik._nearest_turn_scalar(float(q[j]), float(ref[j]), float(lo), float(hi))
+            found, got = ik_kernels.nearest_turn(float(q[j]), float(ref[j]), float(lo), float(hi))
             if np.isnan(want[j]):
-                assert got is None
+                assert not found
             else:
+                assert found
                 assert got == pytest.approx(want[j], abs=1e-12)

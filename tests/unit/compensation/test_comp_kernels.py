@@ -1,0 +1,48 @@
+"""The compiled predictors (app.compensation.kernels) against the numpy/scipy formulations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.distance import cdist
+
+from app.compensation import kernels
+from app.compensation.variogram import VARIOGRAM_KINDS, correlation
+
+
+@pytest.mark.parametrize(
+    "kinds",
+    [("spherical",) * 3, ("exponential",) * 3, ("gaussian",) * 3, VARIOGRAM_KINDS],
+)
+def test_kriging_predict_equals_dual_form(kinds):
+    """a_mu + rho(cdist / len) @ a_rho per axis, with samples at, near and far from queries
+    (spherical beyond its range contributes exactly 0)."""
+    rng = np.random.default_rng(3)
+    X_train = rng.uniform(-90.0, 90.0, (300, 6))
+    X = np.vstack([X_train[:5], X_train[5:10] + 1e-3, rng.uniform(-200.0, 200.0, (40, 6))])
+    inv_len = 1.0 / rng.uniform(20.0, 120.0, 3)
+    a_rho = rng.normal(size=(3, 300))
+    a_mu = rng.normal(size=3)
+    h = cdist(X, X_train)
+    want = np.stack(
+        [correlation(k, h * inv_len[a]) @ a_rho[a] + a_mu[a] for a, k in enumerate(kinds)],
+        axis=1,
+    )
+    codes = np.array([kernels.KIND_CODES[k] for k in kinds], dtype=np.int64)
+    got = kernels.kriging_predict(X_train, X, codes, inv_len, a_rho, a_mu)
+    scale = np.abs(a_rho).sum()  # bound of the sum's magnitude: rounding is relative to it
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * scale)
+
+
+def test_kernel_codes_cover_every_variogram_kind():
+    assert sorted(kernels.KIND_CODES) == sorted(VARIOGRAM_KINDS)
+
+
+def test_nearest_distance_equals_kdtree():
+    rng = np.random.default_rng(4)
+    X_train = rng.normal(size=(500, 3))
+    X = np.vstack([X_train[:3], rng.normal(scale=3.0, size=(50, 3))])
+    want, _ = cKDTree(X_train).query(X, k=1)
+    np.testing.assert_allclose(kernels.nearest_distance(X_train, X), want, rtol=1e-14, atol=0)
+    assert np.all(kernels.nearest_distance(X_train, X_train[:3]) == 0.0)
