@@ -26,10 +26,8 @@ from __future__ import annotations
 
 import base64
 import io
-import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
 import tempfile
@@ -44,6 +42,7 @@ from fastapi.testclient import TestClient  # noqa: E402
 
 from app.config import Settings  # noqa: E402
 from app.db.migrate import upgrade  # noqa: E402
+from app.devserver import server_process  # noqa: E402
 from app.main import create_app  # noqa: E402
 from app.sim.scenarios import get_scenario  # noqa: E402
 from app.sim.tracker_client import SEED_TABLE4_MM, TrackerClient  # noqa: E402
@@ -96,43 +95,13 @@ def wait(http: TestClient, url: str, timeout_s: float = 600.0) -> dict[str, Any]
     raise SystemExit(f"{url} not done after {timeout_s} s")
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def console_screenshot(db_url: str, tmp: Path, target: Path) -> str:
     """uvicorn on the same database, chromium --screenshot of the logged-in console."""
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         return "skipped: no chromium binary (apt-get install -y chromium chromium-driver)"
-    port = free_port()
-    env = {
-        **os.environ,
-        "ROBOPCS_DATABASE_URL": db_url,
-        "ROBOPCS_ADMIN_KEY": KEY,
-        "ROBOPCS_DATA_DIR": str(tmp / "data"),
-        "ROBOPCS_LOG_LEVEL": "WARNING",
-    }
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory", "--port", str(port)],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    try:
-        import httpx
-
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/health", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                time.sleep(0.2)
+    # data in tmp/data, its output in tmp/uvicorn-<port>.log; RuntimeError if never healthy
+    with server_process(db_url, admin_key=KEY, tmp=tmp) as srv:
         shot = tmp / "ui.png"
         subprocess.run(
             [
@@ -141,20 +110,14 @@ def console_screenshot(db_url: str, tmp: Path, target: Path) -> str:
                 f"--user-data-dir={tempfile.mkdtemp(dir=tmp)}",
                 "--window-size=1400,1100",
                 f"--screenshot={shot}",
-                f"http://127.0.0.1:{port}/ui?key={KEY}",
+                f"{srv.url}/ui?key={KEY}",
             ],
             check=True,
             capture_output=True,
             timeout=120,
         )
-        target.write_bytes(small_png(shot.read_bytes()))
-        return f"{target.name}: chromium screenshot of /ui"
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+    target.write_bytes(small_png(shot.read_bytes()))
+    return f"{target.name}: chromium screenshot of /ui"
 
 
 def main() -> None:

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import socket
 import threading
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -278,12 +277,6 @@ class ServiceCompute:
 
 
 # -- a simulated NC ---------------------------------------------------------------------------
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @dataclass(frozen=True)
 class ClientWrite:
     """One value a client wrote (as the simulated NC received it)."""
@@ -314,7 +307,13 @@ class NCSimulator:
         index_offset: int = 0,
         channel: int = 1,
     ) -> None:
-        self.port = port or free_port()
+        if not port:
+            # imported here: only the simulator needs a free port, and app.devserver brings
+            # httpx and subprocess handling that `robopcs bridge opcua` itself never uses
+            from app.devserver import free_port
+
+            port = free_port()
+        self.port = port
         self.endpoint = f"opc.tcp://127.0.0.1:{self.port}"
         self.r_numbers = list(r_numbers)
         self.index_offset = index_offset

@@ -7,14 +7,13 @@ process group (the training worker) are killed at teardown whatever happened.
 
 from __future__ import annotations
 
-import subprocess
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
-from app.devserver import free_port, local_server, start_uvicorn, wait_healthy
+from app.devserver import local_server
 from tests.conftest import ADMIN_KEY, _truncate
 
 
@@ -26,19 +25,6 @@ class Server:
 
     def log(self) -> str:
         return self.log_path.read_text(errors="replace")[-4000:]
-
-
-def _start(database_url: str, tmp: Path) -> tuple[subprocess.Popen[bytes], Server]:
-    port = free_port()
-    log_path = tmp / f"uvicorn-{port}.log"
-    proc = start_uvicorn(
-        database_url, admin_key=ADMIN_KEY, data_dir=tmp / "data", log_path=log_path, port=port
-    )
-    return proc, Server(f"http://127.0.0.1:{port}", ADMIN_KEY, log_path)
-
-
-def _wait_healthy(proc: subprocess.Popen[bytes], server: Server) -> bool:
-    return wait_healthy(proc, server.url)
 
 
 @pytest.fixture(scope="module")

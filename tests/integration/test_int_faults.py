@@ -33,12 +33,12 @@ import pytest
 from sqlalchemy import create_engine, text
 
 from app.db.migrate import upgrade
-from app.devserver import free_port, stop_process
+from app.devserver import free_port, server_process
 from tests.api.test_api_compensate import _pose_at
 from tests.api.test_api_models import _campaign_with_smooth_errors, _wait
 from tests.conftest import ADMIN_KEY, _truncate
 from tests.helpers import KR500_TOOL, make_robot, random_joints, reference_tcp
-from tests.integration.conftest import Server, _start, _wait_healthy
+from tests.integration.conftest import Server
 
 POSE = _pose_at([22.0, -58.0, 72.0, 8.0, 48.0, -18.0])
 HINT = [20.0, -60.0, 70.0, 10.0, 50.0, -20.0]
@@ -124,27 +124,16 @@ def private_pg() -> Iterator[PrivatePostgres]:
 def running_server(
     database_url: str, tmp: Path, **env: str
 ) -> Iterator[tuple[subprocess.Popen[bytes], Server]]:
-    """A uvicorn process on ``database_url`` (already migrated), killed with its group after."""
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    try:
-        for _attempt in range(3):  # another process may take the free port first
-            proc, srv = _start(database_url, tmp)
-            if _wait_healthy(proc, srv):
-                break
-            stop_process(proc)
-        else:
-            pytest.fail(f"uvicorn did not become healthy:\n{srv.log()}")
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-    try:
-        yield proc, srv
-    finally:
-        stop_process(proc)
+    """A uvicorn process on ``database_url`` (already migrated) with ``env`` added to its
+    environment, killed with its group after; retried on another port if one was taken."""
+    with contextlib.ExitStack() as stack:
+        try:
+            run = stack.enter_context(
+                server_process(database_url, admin_key=ADMIN_KEY, tmp=tmp, extra_env=env)
+            )
+        except RuntimeError as exc:  # no attempt became healthy: fail, with the log's end
+            pytest.fail(str(exc))
+        yield run.proc, Server(run.url, ADMIN_KEY, run.log_path)
 
 
 def _client(srv: Server, key: str = ADMIN_KEY) -> httpx.Client:

@@ -10,8 +10,6 @@ import asyncio
 import os
 import re
 import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -23,6 +21,7 @@ from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
 from app.db.models import AuditEntry
+from app.devserver import Running, start_python, stop_process
 from app.kinematics.poses import pose_to_matrix
 from app.main import create_app
 from app.pcs import rparams
@@ -36,7 +35,6 @@ from tests.helpers import make_robot, pose_matrix
 
 pytestmark = pytest.mark.integration
 
-REPO = Path(__file__).resolve().parents[2]
 N_HOLES = 8
 KILL_AT = 4  # the bridge is killed after 4 answered points, before the 5th request
 NC_WAIT_S = 60.0  # the fake NC's patience per point (a restarted bridge needs a few s)
@@ -120,33 +118,18 @@ async def nc_request(
     return out
 
 
-def _bridge_process(endpoint: str, robot_id: int, database_url: str, log: Path) -> subprocess.Popen:
+def _bridge_process(endpoint: str, robot_id: int, database_url: str, log: Path) -> Running:
+    """``robopcs bridge opcua`` polling every 100 ms, in its own process group; its output
+    goes to ``log`` (truncated: one file a process)."""
     env = {
         **os.environ,
         "ROBOPCS_DATABASE_URL": database_url,
         "ROBOPCS_LOG_LEVEL": "WARNING",
         "ROBOPCS_LOG_JSON": "false",
     }
-    with log.open("ab") as fh:
-        return subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "app.cli",
-                "bridge",
-                "opcua",
-                "--endpoint",
-                endpoint,
-                "--robot-id",
-                str(robot_id),
-                "--poll-ms",
-                "100",
-            ],
-            cwd=REPO,
-            env=env,
-            stdout=fh,
-            stderr=subprocess.STDOUT,
-        )
+    args = ["-m", "app.cli", "bridge", "opcua", "--endpoint", endpoint,
+            "--robot-id", str(robot_id), "--poll-ms", "100"]  # fmt: skip
+    return Running(start_python(args, env=env, log_path=log), log)
 
 
 def test_marked_program_through_the_bridge_survives_a_kill(
@@ -155,30 +138,30 @@ def test_marked_program_through_the_bridge_survives_a_kill(
     rid, program, expected, compensated = _setup(database_url)
     points = _marked(program)
     assert len(points) == N_HOLES
-    log = tmp_path / "bridge.log"
-    procs: list[subprocess.Popen] = []
+    bridges: list[Running] = []  # the first one and its restart, each with its own log
 
     async def run() -> tuple[list[dict[int, float]], NCSimulator]:
         sim = NCSimulator()
         await sim.start()
         try:
-            procs.append(_bridge_process(sim.endpoint, rid, database_url, log))
+            bridges.append(_bridge_process(sim.endpoint, rid, database_url, tmp_path / "b0.log"))
             results = []
             for seq, (pid, nc) in enumerate(points, start=1):
                 if seq == KILL_AT + 1:
-                    procs[0].send_signal(signal.SIGKILL)
-                    procs[0].wait(timeout=10)
+                    bridges[0].proc.send_signal(signal.SIGKILL)
+                    bridges[0].proc.wait(timeout=10)
                     writes_before = len(sim.writes)
                     task = asyncio.create_task(nc_request(sim, seq, pid, nc))
                     await asyncio.sleep(1.5)  # no bridge: the NC keeps waiting, R100 = 1
                     assert sim.get(100) == 1.0 and not task.done()
                     assert len(sim.writes) == writes_before
-                    procs.append(_bridge_process(sim.endpoint, rid, database_url, log))
+                    log = tmp_path / "b1.log"
+                    bridges.append(_bridge_process(sim.endpoint, rid, database_url, log))
                     results.append(await task)
                 else:
                     results.append(await nc_request(sim, seq, pid, nc))
-            procs[-1].send_signal(signal.SIGTERM)  # graceful: flushes its audit spool
-            assert procs[-1].wait(timeout=30) == 0, log.read_text()[-3000:]
+            bridges[-1].proc.send_signal(signal.SIGTERM)  # graceful: flushes its audit spool
+            assert bridges[-1].proc.wait(timeout=30) == 0, bridges[-1].log(3000)
             return results, sim
         finally:
             await sim.stop()
@@ -186,10 +169,8 @@ def test_marked_program_through_the_bridge_survives_a_kill(
     try:
         results, sim = asyncio.run(run())
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait(timeout=10)
+        for b in bridges:
+            stop_process(b.proc)  # already exited unless the test failed
     # every point answered, in order, with its own sequence number and the HMI route's values
     for seq, ((pid, _nc), got, want, comp) in enumerate(
         zip(points, results, expected, compensated, strict=True), start=1
