@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from app.compensation import kernels
 from app.compensation.base import ErrorModel, Param, choice_param, float_param, int_param
 
 
@@ -104,7 +105,16 @@ class ELMModel(ErrorModel):
         )
 
     def _predict_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self._hidden(X) @ self.beta
+        # _hidden(X) @ beta in one compiled pass (app.compensation.kernels, tested against it)
+        return kernels.elm_predict(
+            np.ascontiguousarray(X),
+            self._in_mean,
+            self._in_scale,
+            np.ascontiguousarray(self.alpha),
+            self.b,
+            np.ascontiguousarray(self.beta),
+            kernels.ACTIVATION_CODES[self.params["activation"]],
+        )
 
     def _state(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
         return (

@@ -78,3 +78,37 @@ def nearest_distance(X_train: NDArray[np.float64], X: NDArray[np.float64]) -> ND
                 best = h2
         out[r] = math.sqrt(best)
     return out
+
+
+ACTIVATION_CODES = {"sigmoid": 0, "tanh": 1}
+"""ELM activations as :func:`elm_predict` numbers them (``app.compensation.elm``)."""
+
+
+@njit(cache=True)
+def elm_predict(
+    X: NDArray[np.float64],
+    in_mean: NDArray[np.float64],
+    in_scale: NDArray[np.float64],
+    alpha: NDArray[np.float64],
+    b: NDArray[np.float64],
+    beta: NDArray[np.float64],
+    activation: int,
+) -> NDArray[np.float64]:
+    """ELM output (m, k_out) = g(((X - in_mean) / in_scale) alpha + b) beta for X (m, d);
+    g the logistic function written 0.5 (1 + tanh(z / 2)) (activation 0) or tanh (1)."""
+    m, d = X.shape
+    k = alpha.shape[1]
+    n_out = beta.shape[1]
+    out = np.zeros((m, n_out))
+    xs = np.empty(d)
+    for r in range(m):
+        for j in range(d):
+            xs[j] = (X[r, j] - in_mean[j]) / in_scale[j]
+        for h in range(k):
+            z = b[h]
+            for j in range(d):
+                z += xs[j] * alpha[j, h]
+            g = 0.5 * (1.0 + math.tanh(0.5 * z)) if activation == 0 else math.tanh(z)
+            for o in range(n_out):
+                out[r, o] += g * beta[h, o]
+    return out

@@ -46,3 +46,19 @@ def test_nearest_distance_equals_kdtree():
     want, _ = cKDTree(X_train).query(X, k=1)
     np.testing.assert_allclose(kernels.nearest_distance(X_train, X), want, rtol=1e-14, atol=0)
     assert np.all(kernels.nearest_distance(X_train, X_train[:3]) == 0.0)
+
+
+@pytest.mark.parametrize("activation", ["sigmoid", "tanh"])
+def test_elm_predict_equals_hidden_layer_product(activation):
+    """The compiled ELM output equals hidden_layer(standardized X) @ beta (the fit's form)."""
+    from app.compensation.elm import hidden_layer
+
+    rng = np.random.default_rng(6)
+    X = rng.normal(scale=2.0, size=(60, 3))
+    mean, scale = rng.normal(size=3), rng.uniform(0.5, 2.0, 3)
+    alpha, b, beta = rng.normal(size=(3, 40)), rng.normal(size=40), rng.normal(size=(40, 3))
+    want = hidden_layer((X - mean) / scale, alpha, b, activation) @ beta
+    got = kernels.elm_predict(
+        X, mean, scale, alpha, b, beta, kernels.ACTIVATION_CODES[activation]
+    )
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(beta).sum())
