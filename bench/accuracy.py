@@ -26,6 +26,9 @@ its training chose it). Improvement = 1 - after / before, mean and max.
 Run:  .venv/bin/python bench/accuracy.py            (starts its own server: uvicorn on a free
       loopback port, SQLite in a temporary directory)
       .venv/bin/python bench/accuracy.py --url http://127.0.0.1:8000 --key $ROBOPCS_ADMIN_KEY
+      --model-error: also split every drill residual into the model's error (the simulator's
+      noise-free true TCP at the commanded joints, in the stored base frame) and the
+      measurement noise (repeatability + tracker), to tell model differences from noise.
 Writes bench/results/accuracy.json and bench/results/accuracy.md.
 """
 
@@ -54,7 +57,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from app import devserver  # noqa: E402
-from app.kinematics.poses import pose_to_matrix  # noqa: E402
+from app.kinematics.poses import invert, pose_to_matrix, transform_points  # noqa: E402
 from app.sim.cell import SimulatedCell  # noqa: E402
 from app.sim.scenarios import Scenario, get_scenario, region_seed_joints  # noqa: E402
 from app.sim.tracker_client import (  # noqa: E402
@@ -138,6 +141,50 @@ def _model_info(client: TrackerClient, model_id: int | None) -> dict[str, Any] |
     }
 
 
+class ModelErrorLog:
+    """``--model-error``: per drill and region, |residual| split into the model's error (the
+    true TCP without repeatability or tracker noise, stored base frame) and the noise.
+
+    Wraps the client's ``drill`` and its cell's ``measure_tcp`` on the instances; the noise-free
+    position is computed beside each measurement and draws no random numbers, so the bench's
+    measured numbers are unchanged."""
+
+    def __init__(self, client: TrackerClient) -> None:
+        self.last: dict[str, dict[str, float | None]] = {}
+        self._pairs: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
+        cell, measure, drill = client.cell, client.cell.measure_tcp, client.drill
+
+        def measure_tcp(joints_deg: ArrayLike, *a: Any, **kw: Any) -> NDArray[np.float64]:
+            out = measure(joints_deg, *a, **kw)
+            true = cell.true_tcp_base(joints_deg, *a, approach=kw.get("approach"), noise=False)
+            self._pairs.append((out, transform_points(cell.world_T_base, true)))
+            return out
+
+        def drill_logged(*a: Any, **kw: Any) -> DrillReport:
+            start = len(self._pairs)
+            rep = drill(*a, **kw)
+            pairs = self._pairs[start:]
+            done = [r for r in rep.regions if len(r.residuals_mm)]
+            assert len(pairs) == len(done), "one measurement per drilled region"
+            assert client.world_T_base is not None
+            b_R_w = invert(client.world_T_base)[:3, :3]
+            self.last = {}
+            for r, (meas, true) in zip(done, pairs, strict=True):
+                noise = (meas - true) @ b_R_w.T
+                model = np.linalg.norm(r.residuals_mm - noise, axis=1)
+                nn = np.linalg.norm(noise, axis=1)
+                self.last[r.region] = {
+                    "model_mean_mm": _r(model.mean()),
+                    "model_max_mm": _r(model.max()),
+                    "noise_mean_mm": _r(nn.mean()),
+                    "noise_max_mm": _r(nn.max()),
+                }
+            return rep
+
+        cell.measure_tcp = measure_tcp  # type: ignore[method-assign]
+        client.drill = drill_logged  # type: ignore[method-assign]
+
+
 # -- li2023 ----------------------------------------------------------------------------------
 LI_ROWS = (
     ("uncompensated", "uncompensated", None),
@@ -150,10 +197,11 @@ ADJACENT_EXTRA = (("region-2", "region-1"), ("region-4", "region-3"))
 """Adjacent-tool campaigns beyond the seed's: region 2 with region 1's tool, 4 with 3's."""
 
 
-def run_li2023(url: str, key: str) -> dict[str, Any]:
+def run_li2023(url: str, key: str, model_error: bool = False) -> dict[str, Any]:
     sc = get_scenario("li2023")
     t0 = time.perf_counter()
     with TrackerClient(url, key, sc.make_cell(), sc, timeout_s=120.0) as client:
+        log = ModelErrorLog(client) if model_error else None
         client.measure(f"bench-li2023-{secrets.token_hex(3)}")
         for here, other in ADJACENT_EXTRA:
             client.measure_campaign(here, tool_region=other, upload_format="csv")
@@ -172,6 +220,8 @@ def run_li2023(url: str, key: str) -> dict[str, Any]:
                 "regions": _region_rows(rep),
                 "seed_table4_mm": None if seed_key is None else SEED_TABLE4_MM[seed_key],
             }
+            if log is not None:
+                rows[label]["model_error"] = log.last
             print(f"  li2023 {label}: done ({time.perf_counter() - t0:.0f} s)", flush=True)
     regional = rows["regional, corresponding tool"]["regions"]
     glob = rows["global kriging (Ref. [28])"]["regions"]
@@ -274,7 +324,7 @@ def _scenario_with_tests(sc: Scenario, idx: NDArray[np.int64]) -> Scenario:
     return replace(sc, regions=(replace(region, test_poses=region.plan_poses[idx]),))
 
 
-def run_elm2018(url: str, key: str) -> dict[str, Any]:
+def run_elm2018(url: str, key: str, model_error: bool = False) -> dict[str, Any]:
     sc = get_scenario("elm2018")
     t0 = time.perf_counter()
     cell = sc.make_cell()
@@ -307,6 +357,7 @@ def run_elm2018(url: str, key: str) -> dict[str, Any]:
     )
     train, val, test = (sc.split[k] for k in ("train", "validation", "test"))
     with TrackerClient(url, key, cell2, sc, timeout_s=300.0) as client:
+        log = ModelErrorLog(client) if model_error else None
         client.ensure_robot(name)
         base = client.request(
             "POST", client._robot_path("base-frame"), json={"l_path": l_path(cell2, seed)}
@@ -329,6 +380,8 @@ def run_elm2018(url: str, key: str) -> dict[str, Any]:
                 client.scenario = scen
                 rep = client.drill(model_id, uncompensated=label == "before")
                 rows[label][set_name] = _region_rows(rep)["workspace"]
+                if log is not None:
+                    rows[label][set_name]["model_error"] = log.last["workspace"]
             client.scenario = sc
             print(f"  elm2018 {label}: done ({time.perf_counter() - t0:.0f} s)", flush=True)
     http.close()
@@ -426,6 +479,25 @@ def markdown(res: dict[str, Any]) -> str:
             "\nLowest max per region: "
             + ", ".join(f"{k}: {v}" for k, v in li["best_max_by_region"].items())
         )
+        if any("model_error" in row for row in li["rows"].values()):
+            out += [
+                "",
+                "Model error (noise-free true TCP) / measurement noise, mean / max (mm), "
+                "`--model-error`:",
+                "",
+                "| method | " + " | ".join(regions) + " |",
+                "|---|" + "---|" * len(regions),
+            ]
+            for label, row in li["rows"].items():
+                me = row.get("model_error") or {}
+                cells = [
+                    f"{_f(m['model_mean_mm'])} / {_f(m['model_max_mm'])} ; "
+                    f"{_f(m['noise_mean_mm'])} / {_f(m['noise_max_mm'])}"
+                    if (m := me.get(name))
+                    else "-"
+                    for name in regions
+                ]
+                out.append(f"| {label} | " + " | ".join(cells) + " |")
     elm = res.get("elm2018")
     if elm:
         tc, bf = elm["tcp_calibration"], elm["base_frame"]
@@ -465,6 +537,23 @@ def markdown(res: dict[str, Any]) -> str:
             + "; ".join(f"{s}: {b}" for s, b in tg["best"].items())
             + f". Hybrid best everywhere: {'yes' if tg['hybrid_best'] else 'no'}.",
         ]
+        if any("model_error" in row["validation"] for row in elm["rows"].values()):
+            out += [
+                "",
+                "Model error (noise-free true TCP) / measurement noise, mean / max (mm), "
+                "`--model-error`:",
+                "",
+                "| method | validation model | validation noise | test model | test noise |",
+                "|---|---|---|---|---|",
+            ]
+            for label, row in elm["rows"].items():
+                v, t = row["validation"]["model_error"], row["test"]["model_error"]
+                out.append(
+                    f"| {label} | {_f(v['model_mean_mm'])} / {_f(v['model_max_mm'])} | "
+                    f"{_f(v['noise_mean_mm'])} / {_f(v['noise_max_mm'])} | "
+                    f"{_f(t['model_mean_mm'])} / {_f(t['model_max_mm'])} | "
+                    f"{_f(t['noise_mean_mm'])} / {_f(t['noise_max_mm'])} |"
+                )
     return "\n".join(out) + "\n"
 
 
@@ -473,10 +562,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--url", help="a running service (default: start one)")
     ap.add_argument("--key", default=os.environ.get("ROBOPCS_ADMIN_KEY"), help="admin API key")
     ap.add_argument("--scenario", choices=("li2023", "elm2018", "both"), default="both")
+    ap.add_argument(
+        "--model-error",
+        action="store_true",
+        help="diagnostics: split each drill residual into model error and measurement noise",
+    )
     args = ap.parse_args(argv)
     res: dict[str, Any] = {
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "command": "python bench/accuracy.py" + (f" --scenario {args.scenario}"),
+        "command": "python bench/accuracy.py"
+        + f" --scenario {args.scenario}"
+        + (" --model-error" if args.model_error else ""),
         "machine": {
             "python": platform.python_version(),
             "numpy": np.__version__,
@@ -487,9 +583,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     def run(url: str, key: str) -> None:
         if args.scenario in ("li2023", "both"):
-            res["li2023"] = run_li2023(url, key)
+            res["li2023"] = run_li2023(url, key, args.model_error)
         if args.scenario in ("elm2018", "both"):
-            res["elm2018"] = run_elm2018(url, key)
+            res["elm2018"] = run_elm2018(url, key, args.model_error)
 
     if args.url:
         if not args.key:

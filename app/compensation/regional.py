@@ -10,7 +10,13 @@ position inside the region's box ``bounds_min <= p <= bounds_max`` (base frame, 
 theoretical joints are solved with the region's tool (by the caller, with the controller's
 kinematics).
 Step 4: the error is estimated by that region's ordinary kriging model (a
-:class:`~app.compensation.kriging.KrigingModel` trained on that region's data alone).
+:class:`~app.compensation.kriging.KrigingModel` trained on that region's data alone). Its
+variogram is KrigingModel's default choice, leave-one-out cross-validation on the region's
+samples (``{"kriging": {"variogram_fit": "wls"}}`` gives the seed's semivariogram fit, eq. 7):
+5-fold CV of the li2023 bench's regional models, RMS 0.162 -> 0.050 mm and max 1.17 -> 0.12 mm
+(wls -> loo). With 100 samples a region, the semivariogram's first bins sit at several sample
+spacings and cannot show the tracker-noise nugget; wls then fits zero-nugget gaussians that
+interpolate the noise.
 Step 5: the compensated frame TD', computed with the region tool, is sent relative to the
 controller's default tool T0 (:func:`step5_command`): ``TD' . WR_T_TDR^-1 . T0``.
 

@@ -12,7 +12,8 @@ non-geometric amplitude (the identification is linear to first order and kriging
 linear predictor for a fixed variogram), so the hybrid's gain over the kinematic model is
 the fraction of the residual kriging interpolates, a constant of the sampling; kriging
 alone must also interpolate the millimetre-size geometric field, which leaves it about
-0.04 mm RMS in this joint box even with no non-geometric error at all (asserted below), while
+0.02 mm RMS in this joint box (0.04 mm with the semivariogram least-squares variogram) even
+with no non-geometric error at all (asserted below), while
 the hybrid's error vanishes with the non-geometric amplitude.
 """
 
@@ -78,8 +79,11 @@ def test_geometric_only_is_exact(field, train, test_set) -> None:
     qt, pt, et = test_set
     m = create_model("hybrid").set_kinematics(field.nominal, field.tool).fit(q, p, e)
     assert np.abs(m.predict(qt, pt) - et).max() < EXACT_MM
-    # the interpolation cost kriging alone pays for the geometric field (see the docstring)
-    assert rms(create_model("kriging").fit(q, p, e), qt, pt, et) > 0.02
+    # the interpolation cost kriging alone pays for the geometric field (see the docstring):
+    # 0.040 mm RMS with the semivariogram least-squares fit, 0.020 mm with the leave-one-out
+    # variogram choice (kriging.py); either way four orders of magnitude above the hybrid's
+    assert rms(create_model("kriging").fit(q, p, e), qt, pt, et) > 0.01
+    assert rms(create_model("kriging", {"variogram_fit": "wls"}).fit(q, p, e), qt, pt, et) > 0.02
 
 
 def test_hybrid_beats_kinematic_and_kriging_on_non_geometric_errors(fitted, ng_test) -> None:
@@ -170,3 +174,22 @@ def test_cross_validation_works_and_ranks_like_the_held_out_set(field, ng_train)
     cv_k = cross_validate("kinematic", {}, q, p, e, k=3, kinematics=kin)
     assert cv_h.rms_mm < cv_k.rms_mm < cv_h.baseline_rms_mm
     assert np.all(np.isfinite(cv_h.residuals_mm))
+
+
+@pytest.mark.parametrize("seed", [2, 4])
+def test_residual_variogram_by_leave_one_out_filters_tracker_noise(field, ng_test, seed) -> None:
+    # Non-geometric errors + 0.02 mm tracker noise: the residual kriging's default variogram
+    # choice (leave-one-out) models the residual with a nugget of the noise variance's order
+    # and predicts the held-out field better than the semivariogram least-squares fit, which
+    # interpolates part of the noise (measured RMS 0.023-0.026 vs 0.032 mm, kinematic 0.042).
+    q, p, e = non_geometric(field, 300, seed=seed)
+    e = e + np.random.default_rng(seed).normal(0.0, 0.02, e.shape)
+    kin = (field.nominal, field.tool)
+    loo = create_model("hybrid").set_kinematics(*kin).fit(q, p, e)
+    wls = create_model("hybrid", {"residual_params": {"variogram_fit": "wls"}})
+    wls = wls.set_kinematics(*kin).fit(q, p, e)
+    assert loo.params["residual_params"]["variogram_fit"] == "loo"
+    assert loo.diagnostics["residual"]["diagnostics"]["variogram_fit"] == "loo"
+    assert rms(loo, *ng_test) < 0.9 * rms(wls, *ng_test)
+    nuggets = np.array([v.nugget for v in loo.residual.variograms])
+    assert np.median(nuggets) > 0.25 * 0.02**2

@@ -58,7 +58,5 @@ def test_elm_predict_equals_hidden_layer_product(activation):
     mean, scale = rng.normal(size=3), rng.uniform(0.5, 2.0, 3)
     alpha, b, beta = rng.normal(size=(3, 40)), rng.normal(size=40), rng.normal(size=(40, 3))
     want = hidden_layer((X - mean) / scale, alpha, b, activation) @ beta
-    got = kernels.elm_predict(
-        X, mean, scale, alpha, b, beta, kernels.ACTIVATION_CODES[activation]
-    )
+    got = kernels.elm_predict(X, mean, scale, alpha, b, beta, kernels.ACTIVATION_CODES[activation])
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(beta).sum())

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import io
+import json
+
 import numpy as np
 import pytest
 
+from app.compensation.base import _META_KEY, ErrorModel, ModelParamError
 from app.compensation.kriging import KrigingModel
 from app.compensation.registry import create_model
-from app.compensation.variogram import VariogramModel
+from app.compensation.variogram import VARIOGRAM_KINDS, VariogramModel, fit_variogram
 
 gs = pytest.importorskip("gstools")
 
@@ -122,3 +126,105 @@ def test_constant_field_predicts_the_constant(train) -> None:
     model = KrigingModel().fit(q, p, e)
     qt = q[:5] + 3.0
     np.testing.assert_allclose(model.predict(qt, p[:5]), e[:5], atol=1e-12)
+
+
+# ----------------------------------------------------------------- leave-one-out variogram choice
+
+
+def _rms(model, q, p, e) -> float:
+    return float(np.sqrt(np.mean(np.sum((model.predict(q, p) - e) ** 2, axis=1))))
+
+
+@pytest.mark.parametrize("seed", [21, 22, 23])
+def test_loo_finds_weak_tracker_noise_and_beats_the_semivariogram_fit(field, seed) -> None:
+    # 0.02 mm per axis, the tracker's order: the least-squares semivariogram fit sees no
+    # nugget here (its first bins sit at several degrees) and interpolates the noise; the
+    # leave-one-out choice finds a nugget of the noise variance's order and predicts better
+    # (measured: 0.052-0.056 vs 0.082-0.120 mm RMS on these seeds).
+    noise = 0.02
+    q, p, e = field.sample(300, seed=seed, noise_mm=noise)
+    qt, pt, et = field.sample(200, seed=3)
+    loo = KrigingModel().fit(q, p, e)
+    wls = KrigingModel({"variogram_fit": "wls"}).fit(q, p, e)
+    nuggets = np.array([v.nugget for v in loo.variograms])
+    assert np.all(nuggets > 0.25 * noise**2)
+    assert np.all(nuggets < 4.0 * noise**2)
+    assert _rms(loo, qt, pt, et) < 0.8 * _rms(wls, qt, pt, et)
+    d = loo.diagnostics
+    assert d["variogram_fit"] == "loo"
+    assert d["loo_selection"]["n_selection"] == 300
+    for a, v in zip(d["axes"], loo.variograms, strict=True):
+        assert a["fit"]["criterion"] == "loo"
+        assert a["fit"]["kind"] == v.kind == a["fit"]["candidates"][0]["kind"]
+        assert a["fit"]["loo_rms_mm"] == pytest.approx(np.sqrt(a["fit"]["loo_mse_mm2"]))
+        # the candidates are one per kind, best leave-one-out MSE first
+        mses = [c["loo_mse_mm2"] for c in a["fit"]["candidates"]]
+        assert mses == sorted(mses)
+        assert sorted(c["kind"] for c in a["fit"]["candidates"]) == sorted(VARIOGRAM_KINDS)
+
+
+def test_wls_is_the_semivariogram_least_squares_fit(train) -> None:
+    # variogram_fit="wls" keeps the seed's procedure: per axis, fit_variogram's best kind on
+    # the model's own empirical semivariogram, unless passed over as ill conditioned.
+    q, p, e = train
+    model = KrigingModel({"variogram_fit": "wls"}).fit(q, p, e)
+    for axis, (a, v) in enumerate(zip(model.diagnostics["axes"], model.variograms, strict=True)):
+        emp = a["empirical"]
+        ref = fit_variogram(
+            np.array(emp["lag"], dtype=float),
+            np.array([np.nan if g is None else g for g in emp["gamma_mm2"]], dtype=float),
+            np.array(emp["counts"]),
+        )
+        if not a["rejected_ill_conditioned"]:
+            assert v == ref.model, axis
+        assert a["fit"]["wsse"] == pytest.approx(ref.wsse)
+    assert "loo_selection" not in model.diagnostics
+
+
+def test_loo_scores_a_seeded_subset_of_large_campaigns(train, test_set) -> None:
+    q, p, e = train
+    qt, pt, et = test_set
+    params = {"loo_max_points": 120}
+    a = KrigingModel(params).fit(q, p, e)
+    b = KrigingModel(params).fit(q, p, e)
+    assert a.diagnostics["loo_selection"]["n_selection"] == 120
+    # the selection's rcond screen is scaled by n / n_selection (see _loo_candidates)
+    assert a.diagnostics["loo_selection"]["rcond_screen"] == pytest.approx(1e-12 * 300 / 120)
+    np.testing.assert_array_equal(a._a_w, b._a_w)
+    assert a.variograms == b.variograms
+    # the final system still uses every sample: it interpolates better than 120 would
+    small = KrigingModel().fit(q[:120], p[:120], e[:120])
+    assert _rms(a, qt, pt, et) < _rms(small, qt, pt, et)
+
+
+def test_artifact_records_the_variogram_choice(train) -> None:
+    q, p, e = train
+    for choice in ("loo", "wls"):
+        model = KrigingModel({"variogram_fit": choice}).fit(q, p, e)
+        back = KrigingModel.from_bytes(model.to_bytes())
+        assert back.params["variogram_fit"] == choice
+        np.testing.assert_array_equal(back.predict(q[:5], p[:5]), model.predict(q[:5], p[:5]))
+
+
+def test_artifact_from_before_the_loo_choice_restores_as_wls(train) -> None:
+    # Artifacts written before ``variogram_fit`` existed lack it in params and model meta.
+    q, p, e = train
+    model = KrigingModel({"variogram_fit": "wls"}).fit(q, p, e)
+    meta, arrays = ErrorModel.read_artifact(model.to_bytes())
+    del meta["params"]["variogram_fit"], meta["params"]["loo_max_points"]
+    del meta["model"]["variogram_fit"]
+    buf = io.BytesIO()
+    blob = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(buf, **{_META_KEY: blob}, **arrays)
+    back = KrigingModel.from_bytes(buf.getvalue())
+    assert back.params["variogram_fit"] == "wls"
+    np.testing.assert_array_equal(back.predict(q[:5], p[:5]), model.predict(q[:5], p[:5]))
+
+
+def test_variogram_fit_param_is_validated() -> None:
+    with pytest.raises(ModelParamError) as exc:
+        KrigingModel({"variogram_fit": "ml"})
+    assert exc.value.field == "variogram_fit"
+    with pytest.raises(ModelParamError) as exc:
+        KrigingModel({"loo_max_points": 2})
+    assert exc.value.field == "loo_max_points"

@@ -350,6 +350,22 @@ def test_each_region_equals_a_kriging_model_trained_on_its_data_alone(scenario, 
     assert fitted.n_train == len(all_errors)
 
 
+def test_region_variograms_are_chosen_by_leave_one_out_unless_wls_is_asked(scenario) -> None:
+    regions, data = scenario
+    loo = RegionalKrigingModel().fit(regions, data)
+    wls = RegionalKrigingModel({"kriging": {"variogram_fit": "wls"}}).fit(regions, data)
+    assert loo.params["kriging"]["variogram_fit"] == "loo"
+    for i in range(len(regions)):
+        assert loo.diagnostics["regions"][i]["kriging"]["variogram_fit"] == "loo"
+        assert wls.diagnostics["regions"][i]["kriging"]["variogram_fit"] == "wls"
+        q, p, e = data[i]
+        ref = KrigingModel({"variogram_fit": "wls"}).fit(q, p, e)
+        assert wls.models[i].variograms == ref.variograms
+    with pytest.raises(ModelParamError) as err:
+        RegionalKrigingModel({"kriging": {"variogram_fit": "ml"}})
+    assert err.value.field == "kriging.variogram_fit"
+
+
 def test_a_region_without_data_or_with_too_little_is_named(scenario) -> None:
     regions, data = scenario
     with pytest.raises(ModelFitError, match="'omega2'"):

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.distance import cdist
 
+from app.compensation import variogram as vg
 from app.compensation.variogram import (
     VARIOGRAM_KINDS,
     VariogramModel,
+    correlation,
     empirical_semivariogram,
     fit_variogram,
+    loo_residuals,
+    select_variogram_loo,
 )
 
 gs = pytest.importorskip("gstools")
@@ -120,3 +125,102 @@ def test_fit_ignores_empty_bins_and_refuses_nonsense() -> None:
         fit_variogram(h, gamma, np.array([0, 10, 10, 10]), nugget=-1.0)
     with pytest.raises(ValueError):
         empirical_semivariogram(np.zeros((1, 6)), np.zeros(1))
+
+
+# ----------------------------------------------------------------------------- leave-one-out
+
+
+def _refit_loo(X, Z, kind: str, len_scale: float, tau: float):
+    """Brute force: for each i, ordinary kriging of the other n - 1 samples, predicted at x_i
+    (covariance rho + tau delta; the held-out sample's own noise is not in its c vector)."""
+    n = len(X)
+    res = np.empty_like(Z)
+    for i in range(n):
+        keep = np.arange(n) != i
+        C = correlation(kind, cdist(X[keep], X[keep]) / len_scale) + tau * np.eye(n - 1)
+        K = np.block([[C, np.ones((n - 1, 1))], [np.ones((1, n - 1)), np.zeros((1, 1))]])
+        c = correlation(kind, cdist(X[i : i + 1], X[keep])[0] / len_scale)
+        a = np.linalg.solve(K, np.r_[c, 1.0])
+        res[i] = Z[i] - a[: n - 1] @ Z[keep]
+    return res
+
+
+@pytest.mark.parametrize(
+    ("kind", "len_scale", "tau"),
+    [("gaussian", 40.0, 1e-4), ("exponential", 25.0, 1e-2), ("spherical", 80.0, 1e-3)],
+)
+def test_loo_residuals_equal_refits_without_each_sample(train, kind, len_scale, tau) -> None:
+    q, _, e = train
+    X, Z = q[:50], e[:50]
+    D = cdist(X, X)
+    res, sigma2, rcond = loo_residuals(D, Z, kind, len_scale, tau)
+    np.testing.assert_allclose(res, _refit_loo(X, Z, kind, len_scale, tau), rtol=0, atol=1e-9)
+    assert 0.0 < rcond <= 1.0
+    # sigma2: the GLS variance (z - mu)^T C^-1 (z - mu) / (n - 1), mu the GLS mean
+    C = correlation(kind, D / len_scale) + tau * np.eye(len(X))
+    Ci = np.linalg.inv(C)
+    one = np.ones(len(X))
+    for j in range(3):
+        mu = one @ Ci @ Z[:, j] / (one @ Ci @ one)
+        r = Z[:, j] - mu
+        assert sigma2[j] == pytest.approx(r @ Ci @ r / (len(X) - 1), rel=1e-9)
+
+
+def test_loo_residuals_without_cholesky_use_the_extended_system(train, monkeypatch) -> None:
+    # The LU path (taken when R + tau I is not positive definite, e.g. the spherical model in
+    # 6-D) gives the same residuals: forced here by a Cholesky that reports failure.
+    q, _, e = train
+    X, Z = q[:40], e[:40]
+    D = cdist(X, X)
+    ref, ref_s2, _ = loo_residuals(D, Z, "gaussian", 30.0, 1e-3)
+    monkeypatch.setattr(vg, "dpotrf", lambda a, **kw: (a, 1))
+    res, s2, rcond = loo_residuals(D, Z, "gaussian", 30.0, 1e-3)
+    np.testing.assert_allclose(res, ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(s2, ref_s2, rtol=1e-9)
+    assert rcond > 0.0
+    # a singular system (a duplicated sample, no nugget) scores infinitely bad, not NaN
+    Xd = np.vstack([X, X[:1]])
+    Zd = np.vstack([Z, Z[:1]])
+    res, _, rcond = loo_residuals(cdist(Xd, Xd), Zd, "gaussian", 30.0, 0.0)
+    assert rcond == 0.0 and np.all(np.isinf(res))
+
+
+def test_loo_selection_finds_the_noise_nugget_deterministically(field) -> None:
+    # Noise of 0.03 mm per axis (variance 9e-4 mm^2), far below what the semivariogram's
+    # first populated bins resolve in 6-D: the leave-one-out choice still finds it.
+    noise = 0.03
+    q, _, e = field.sample(200, seed=31, noise_mm=noise)
+    D = cdist(q, q)
+    scores = select_variogram_loo(D, e)
+    again = select_variogram_loo(D, e)
+    assert [(s.kind, s.len_scale, s.log10_tau) for s in scores] == [
+        (s.kind, s.len_scale, s.log10_tau) for s in again
+    ]
+    best = min(scores, key=lambda s: s.mse.sum())
+    assert best.kind == "gaussian"
+    assert np.all(best.nugget > 0.3 * noise**2)
+    assert np.all(best.nugget < 3.0 * noise**2)
+    # and scores better than the interpolator (no nugget) of the same kind and range would
+    interp, _, _ = loo_residuals(D, e, best.kind, best.len_scale, 1e-9)
+    assert np.all(best.mse < 0.8 * np.mean(interp**2, axis=0))
+    # every kind was scored, inside the documented search box
+    assert {s.kind for s in scores} == set(VARIOGRAM_KINDS)
+    h_max = D.max()
+    lo, hi = vg.LOO_LOG2_LEN
+    assert all(h_max * 2.0**lo <= s.len_scale <= h_max * 2.0**hi for s in scores)
+
+
+def test_loo_selection_with_a_fixed_nugget(train) -> None:
+    q, _, e = train
+    X, Z = q[:80], e[:80]
+    D = cdist(X, X)
+    for s in select_variogram_loo(D, Z, models=("exponential",), nugget=0.0):
+        assert s.kind == "exponential" and np.all(s.nugget == 0.0)
+        np.testing.assert_allclose(s.psill, Z.var(axis=0))
+    for s in select_variogram_loo(D, Z, models=("gaussian",), nugget=1e-3):
+        np.testing.assert_array_equal(s.nugget, 1e-3)
+        np.testing.assert_allclose(s.psill, Z.var(axis=0) - 1e-3)
+    with pytest.raises(ValueError):
+        select_variogram_loo(D, Z, models=("linear",))
+    with pytest.raises(ValueError):
+        select_variogram_loo(D[:5, :5], Z)
