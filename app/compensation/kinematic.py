@@ -43,6 +43,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, ClassVar, Self
 
 import numpy as np
@@ -58,6 +59,7 @@ from app.compensation.base import (
     choice_param,
     float_param,
 )
+from app.kinematics import fk_kernels
 from app.kinematics.dh import DHJoint, RobotKinematics, fk_dh
 
 NOMINAL_TOLERANCE_MM = 0.01
@@ -139,6 +141,18 @@ def robot_from_arrays(
     return RobotKinematics(joints=joints, joint_limits_deg=lims, base_T_0=np.array(base_T_0))
 
 
+def _tcp_xyz(
+    robot: RobotKinematics, dh: NDArray[np.float64], tool: NDArray[np.float64], joints: ArrayLike
+) -> NDArray[np.float64]:
+    """``fk_dh(robot, joints, tool)[..., :3, 3]`` by the compiled DH product (``dh`` =
+    ``fk_kernels.dh_table(robot)``): one configuration costs ~1 us instead of ~100, and
+    these models answer /compensate. Tested against fk_dh."""
+    q = np.asarray(joints, dtype=float)
+    flat = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
+    xyz = fk_kernels.tcp_positions(dh, robot.base_T_0, tool, flat)
+    return xyz.reshape(*q.shape[:-1], 3)
+
+
 @dataclass(frozen=True)
 class IdentifiedKinematics:
     """Nominal and identified robot + tool; the error they predict in the base frame {B}."""
@@ -151,13 +165,18 @@ class IdentifiedKinematics:
     identified_tool: NDArray[np.float64]
     """Identified W_T_T (rotation kept from the campaign tool)."""
 
+    @cached_property
+    def _dh_tables(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The nominal and identified rows as the compiled FK reads them (built once)."""
+        return fk_kernels.dh_table(self.nominal), fk_kernels.dh_table(self.identified)
+
     def nominal_xyz(self, joints_deg: ArrayLike) -> NDArray[np.float64]:
         """Nominal TCP positions (m, 3) mm in {B}: what the controller believes."""
-        return fk_dh(self.nominal, joints_deg, self.nominal_tool)[..., :3, 3]
+        return _tcp_xyz(self.nominal, self._dh_tables[0], self.nominal_tool, joints_deg)
 
     def identified_xyz(self, joints_deg: ArrayLike) -> NDArray[np.float64]:
         """TCP positions (m, 3) mm in {B} the identified model predicts."""
-        return fk_dh(self.identified, joints_deg, self.identified_tool)[..., :3, 3]
+        return _tcp_xyz(self.identified, self._dh_tables[1], self.identified_tool, joints_deg)
 
     def error(self, joints_deg: ArrayLike) -> NDArray[np.float64]:
         """Predicted error (m, 3) mm in {B}: identified FK - nominal FK."""

@@ -553,6 +553,7 @@ def _warm_up() -> float:
     import time
 
     from app.compensation import kernels as comp_kernels
+    from app.kinematics import fk_kernels
     from app.kinematics.presets import PRESETS
 
     t = time.perf_counter()
@@ -569,4 +570,7 @@ def _warm_up() -> float:
         X, X, np.zeros(3, dtype=np.int64), np.ones(3), np.ones((3, 2)), np.zeros(3)
     )
     comp_kernels.nearest_distance(X, X)
+    comp_kernels.elm_predict(X[:, :3], np.zeros(3), np.ones(3), np.ones((3, 2)), np.ones(2),
+                             np.ones((2, 3)), 0)  # fmt: skip
+    fk_kernels.tcp_positions(fk_kernels.dh_table(preset.kinematics), np.eye(4), tool, q[None])
     return time.perf_counter() - t

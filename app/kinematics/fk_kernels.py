@@ -1,0 +1,75 @@
+"""Compiled (numba) standard-DH forward kinematics of TCP positions.
+
+:func:`app.kinematics.dh.fk_dh` written as one loop per configuration, for the models that
+predict an error as the difference of two DH robots' TCP positions (``kinematic`` and
+``hybrid``) on the /compensate hot path: a single configuration costs ~1 us here against
+~100 us of numpy broadcasting. Tested against ``fk_dh``.
+
+Per joint ``T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i) Ry(beta_i)`` with
+``theta_i = direction_i * q_i + theta_offset_i`` (:mod:`app.kinematics.dh`); lengths mm.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from app.kinematics.dh import RobotKinematics
+
+
+def dh_table(robot: RobotKinematics) -> NDArray[np.float64]:
+    """The robot's rows (n, 6) as :func:`tcp_positions` reads them: a, d (mm), alpha, beta,
+    theta_offset (rad), direction."""
+    return np.ascontiguousarray(
+        np.stack(
+            [
+                robot.array("a"),
+                robot.array("d"),
+                np.radians(robot.array("alpha")),
+                np.radians(robot.array("beta")),
+                np.radians(robot.array("theta_offset")),
+                robot.array("direction"),
+            ],
+            axis=1,
+        )
+    )
+
+
+@njit(cache=True)
+def tcp_positions(
+    dh: NDArray[np.float64], base: NDArray[np.float64], tool: NDArray[np.float64], q: NDArray
+) -> NDArray[np.float64]:
+    """TCP positions (m, 3) mm, base frame, of axis values q (m, n) deg: the translation of
+    ``base . T_1 ... T_n . tool`` (``fk_dh(robot, q, tool)[..., :3, 3]``)."""
+    m, n = q.shape
+    out = np.empty((m, 3))
+    L = np.empty((4, 4))
+    L[3, 0] = L[3, 1] = L[3, 2] = 0.0
+    L[3, 3] = 1.0
+    for r in range(m):
+        T = base.copy()
+        for i in range(n):
+            a, d, al, be = dh[i, 0], dh[i, 1], dh[i, 2], dh[i, 3]
+            th = dh[i, 5] * math.radians(q[r, i]) + dh[i, 4]
+            ct, st = math.cos(th), math.sin(th)
+            ca, sa = math.cos(al), math.sin(al)
+            cb, sb = math.cos(be), math.sin(be)
+            L[0, 0] = ct * cb - st * sa * sb
+            L[0, 1] = -st * ca
+            L[0, 2] = ct * sb + st * sa * cb
+            L[0, 3] = a * ct
+            L[1, 0] = st * cb + ct * sa * sb
+            L[1, 1] = ct * ca
+            L[1, 2] = st * sb - ct * sa * cb
+            L[1, 3] = a * st
+            L[2, 0] = -ca * sb
+            L[2, 1] = sa
+            L[2, 2] = ca * cb
+            L[2, 3] = d
+            T = T @ L
+        for k in range(3):
+            out[r, k] = T[k, 0] * tool[0, 3] + T[k, 1] * tool[1, 3] + T[k, 2] * tool[2, 3] + T[k, 3]
+    return out
