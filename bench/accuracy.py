@@ -5,7 +5,10 @@ client (app.sim.tracker_client) commands the simulated cell, measures with the s
 tracker, uploads campaigns, trains models (POST /models, the worker process), activates and
 drills the test poses through /compensate, and measures where the real TCP went. The residual
 is |measured - desired| in the stored base frame (mm), so it includes tracker noise and
-repeatability (about 0.04 mm mean on these cells).
+repeatability (about 0.04 mm mean on these cells). Every drill of a table measures the same
+poses under the same noise draws (the simulator's noise generators are reset to one state
+before each drill: common random numbers), so the rows differ by their models, not by the
+noise (a refused pose would shift the draws of the poses after it: the tables count refusals).
 
 li2023 (Li et al. 2023, Table 4): per region [min, max] and mean of the drill poses for
 uncompensated / global kriging (one kriging model on the four default-tool campaigns: the
@@ -206,7 +209,9 @@ def run_li2023(url: str, key: str, model_error: bool = False) -> dict[str, Any]:
         for here, other in ADJACENT_EXTRA:
             client.measure_campaign(here, tool_region=other, upload_format="csv")
         rows: dict[str, Any] = {}
+        noise = client.cell.noise_state()  # every drill below under the same noise draws
         for label, seed_key, how in LI_ROWS:
+            client.cell.set_noise_state(noise)
             if how is None:
                 rep = client.drill(uncompensated=True)
                 model = None
@@ -369,6 +374,7 @@ def run_elm2018(url: str, key: str, model_error: bool = False) -> dict[str, Any]
         campaign = client.measure_campaigns("json")[0]
         sets = {"validation": _scenario_with_tests(sc, val), "test": _scenario_with_tests(sc, test)}
         rows: dict[str, dict[str, Any]] = {}
+        noise: dict[str, Any] = {}
         for label in ("before", *ELM_KINDS):
             rows[label] = {"model": None}
             model_id = None
@@ -378,6 +384,8 @@ def run_elm2018(url: str, key: str, model_error: bool = False) -> dict[str, Any]
                 rows[label]["model"] = _model_info(client, model_id)
             for set_name, scen in sets.items():
                 client.scenario = scen
+                # every model drills this set under the same noise draws
+                client.cell.set_noise_state(noise.setdefault(set_name, client.cell.noise_state()))
                 rep = client.drill(model_id, uncompensated=label == "before")
                 rows[label][set_name] = _region_rows(rep)["workspace"]
                 if log is not None:

@@ -22,7 +22,7 @@ with the same TCP error relative to it.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -191,6 +191,17 @@ class SimulatedCell:
         return fk_dh(self.nominal, np.asarray(joints_deg, dtype=float), pose_to_matrix(tool))[
             ..., :3, 3
         ]
+
+    # -- noise replay --------------------------------------------------------------------------
+    def noise_state(self) -> dict[str, Any]:
+        """The state of every noise source (tracker, repeatability). Restoring it with
+        :meth:`set_noise_state` before each of several drills of the same poses gives every
+        drill the same noise draws: a paired comparison of models (common random numbers)."""
+        return {"tracker": self.tracker.noise_state(), "arm": self.true_robot.noise_state()}
+
+    def set_noise_state(self, state: dict[str, Any]) -> None:
+        self.tracker.set_noise_state(state["tracker"])
+        self.true_robot.set_noise_state(state["arm"])
 
     # -- the true robot seen by the tracker ---------------------------------------------------
     def true_tcp_base(

@@ -18,7 +18,9 @@ rotation deg/h about a fixed axis), and every measured point advances the tracke
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,6 +49,15 @@ class LaserTracker:
         self.config = config if config is not None else TrackerConfig()
         self._rng = np.random.default_rng(np.random.SeedSequence(self.config.seed).spawn(1)[0])
         self.clock_s = 0.0
+
+    def noise_state(self) -> dict[str, Any]:
+        """The noise generator's state and the clock: :meth:`set_noise_state` replays the
+        same noise draws (benchmarks measure every model under the same noise)."""
+        return {"rng": copy.deepcopy(self._rng.bit_generator.state), "clock_s": self.clock_s}
+
+    def set_noise_state(self, state: dict[str, Any]) -> None:
+        self._rng.bit_generator.state = copy.deepcopy(state["rng"])
+        self.clock_s = float(state["clock_s"])
 
     def sigma_mm(self, points_world: ArrayLike) -> NDArray[np.float64]:
         """Per-coordinate 1-sigma (mm) at each point, from its distance to the tracker."""

@@ -42,7 +42,9 @@ uncompensated geometry (first order: deflections are < 1e-4 rad, the second orde
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -340,6 +342,13 @@ class TrueRobot:
         """Axis values the arm really sits at when ``joints_deg`` is commanded (deg)."""
         q = np.asarray(joints_deg, dtype=float)
         return q + self.joint_errors(q, approach).total_deg
+
+    def noise_state(self) -> dict[str, Any]:
+        """The repeatability generator's state (:meth:`set_noise_state` replays its draws)."""
+        return copy.deepcopy(self._noise.bit_generator.state)
+
+    def set_noise_state(self, state: dict[str, Any]) -> None:
+        self._noise.bit_generator.state = copy.deepcopy(state)
 
     def pose(
         self,

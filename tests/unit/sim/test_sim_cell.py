@@ -120,3 +120,22 @@ def test_uncompensated_errors_are_true_minus_desired_in_the_true_base() -> None:
     back = transform_points(invert(cell.world_T_base), world)
     np.testing.assert_allclose(res.errors_mm, back - poses[:, :3], atol=1e-9)
     assert matrix_to_pose(cell.world_T_base).shape == (6,)
+
+
+def test_noise_state_replays_the_same_measurements() -> None:
+    """Restoring the noise state repeats every noise draw (tracker and repeatability), so two
+    drills of the same poses see the same noise; without it they differ."""
+    cell = SC.make_cell()
+    region = SC.regions[1]
+    q = cell.command(
+        region.plan_poses[:30], seed_joints_deg=cell.command(region.center_pose[None])[0]
+    )
+    state = cell.noise_state()
+    first = cell.measure_tcp(q)
+    second = cell.measure_tcp(q)
+    assert np.abs(first - second).max() > 1e-3
+    cell.set_noise_state(state)
+    np.testing.assert_array_equal(cell.measure_tcp(q), first)
+    cell.set_noise_state(state)
+    cell.measure_tcp(q)
+    np.testing.assert_array_equal(cell.measure_tcp(q), second)
