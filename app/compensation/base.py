@@ -383,6 +383,12 @@ class ErrorModel(ABC):
         (3,) mm. The /compensate hot path: no shape checks, both inputs required."""
         return self._predict_inputs(self._one_input(joints_deg, nominal_xyz_mm))[0]
 
+    def compiled_joint_predictor(self) -> tuple[NDArray[Any], ...] | None:
+        """Arrays of a compiled joint-space predictor the /compensate fixed point can run
+        inside one compiled loop (``app.compensation.kernels.fixed_point_kriging``), or None
+        (the default: the loop calls :meth:`predict_one`)."""
+        return None
+
     def extrapolation_distance_one(
         self, joints_deg: NDArray[np.float64], nominal_xyz_mm: NDArray[np.float64]
     ) -> float:

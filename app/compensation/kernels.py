@@ -17,8 +17,46 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from app.kinematics import ik_kernels
+
 KIND_CODES = {"spherical": 0, "exponential": 1, "gaussian": 2}
 """Variogram kinds as the kernels number them (``app.compensation.variogram.correlation``)."""
+
+
+@njit(cache=True)
+def _kriging_row(
+    X_train: NDArray[np.float64],
+    x: NDArray[np.float64],
+    kinds: NDArray[np.int64],
+    inv_len: NDArray[np.float64],
+    a_rho: NDArray[np.float64],
+    a_mu: NDArray[np.float64],
+    h: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    """One query x (d,) into out (k,); h (n,) is scratch for the sample distances."""
+    n, d = X_train.shape
+    for i in range(n):
+        h2 = 0.0
+        for j in range(d):
+            diff = X_train[i, j] - x[j]
+            h2 += diff * diff
+        h[i] = math.sqrt(h2)
+    # one loop per axis with its kind fixed: branch-free inner loops
+    for a in range(a_mu.shape[0]):
+        s, w, acc = inv_len[a], a_rho[a], 0.0
+        if kinds[a] == 0:
+            for i in range(n):
+                tc = min(h[i] * s, 1.0)
+                acc += (1.0 - tc * (1.5 - 0.5 * tc * tc)) * w[i]
+        elif kinds[a] == 1:
+            for i in range(n):
+                acc += math.exp(-h[i] * s) * w[i]
+        else:
+            for i in range(n):
+                t = h[i] * s
+                acc += math.exp(-(t * t)) * w[i]
+        out[a] = acc + a_mu[a]
 
 
 @njit(cache=True)
@@ -32,33 +70,10 @@ def kriging_predict(
 ) -> NDArray[np.float64]:
     """Dual-form ordinary kriging (m, k) at queries X (m, d): per axis a,
     ``a_mu[a] + sum_i rho_a(||X - X_train[i]|| * inv_len[a]) * a_rho[a, i]``."""
-    m, d = X.shape
-    n = X_train.shape[0]
-    k = a_mu.shape[0]
-    out = np.empty((m, k))
-    h = np.empty(n)
-    for r in range(m):
-        for i in range(n):
-            h2 = 0.0
-            for j in range(d):
-                diff = X_train[i, j] - X[r, j]
-                h2 += diff * diff
-            h[i] = math.sqrt(h2)
-        # one loop per axis with its kind fixed: branch-free inner loops
-        for a in range(k):
-            s, w, acc = inv_len[a], a_rho[a], 0.0
-            if kinds[a] == 0:
-                for i in range(n):
-                    tc = min(h[i] * s, 1.0)
-                    acc += (1.0 - tc * (1.5 - 0.5 * tc * tc)) * w[i]
-            elif kinds[a] == 1:
-                for i in range(n):
-                    acc += math.exp(-h[i] * s) * w[i]
-            else:
-                for i in range(n):
-                    t = h[i] * s
-                    acc += math.exp(-(t * t)) * w[i]
-            out[r, a] = acc + a_mu[a]
+    out = np.empty((X.shape[0], a_mu.shape[0]))
+    h = np.empty(X_train.shape[0])
+    for r in range(X.shape[0]):
+        _kriging_row(X_train, X[r], kinds, inv_len, a_rho, a_mu, h, out[r])
     return out
 
 
@@ -112,3 +127,66 @@ def elm_predict(
             for o in range(n_out):
                 out[r, o] += g * beta[h, o]
     return out
+
+
+FP_OK, FP_NOT_CONVERGED, FP_UNCERTAIN = 0, 1, 2
+"""Statuses of :func:`fixed_point_kriging`: answered; no convergence in ``max_iter``; an IK
+step the compiled closed form cannot certify or a near-singular configuration (the caller's
+general loop then answers or refuses)."""
+
+
+@njit(cache=True)
+def fixed_point_kriging(
+    K: NDArray[np.float64],
+    CH: NDArray[np.float64],
+    F: NDArray[np.float64],
+    p: NDArray[np.float64],
+    q0: NDArray[np.float64],
+    X_train: NDArray[np.float64],
+    kinds: NDArray[np.int64],
+    inv_len: NDArray[np.float64],
+    a_rho: NDArray[np.float64],
+    a_mu: NDArray[np.float64],
+    tol_mm: float,
+    max_iter: int,
+    max_move_deg: float,
+    refine_tol_mm: float,
+    sin_tol: float,
+) -> tuple[int, NDArray, NDArray, NDArray, int, float, float]:
+    """The /compensate fixed point ``c + e(q(c)) = p`` for a joint-space kriging model, in
+    one compiled call: the loop of ``app.services.compensate.compensate_one`` (same
+    iterates, same stopping rule) with each IK step by ``ik_kernels.continue_fixed`` from
+    the previous joints (orientation constants ``F``, start ``q0`` = IK of ``p``).
+
+    Returns (status, c (3,) the command, q (6,) its joints, e (3,) the last predicted error,
+    iterations, last step (mm), distance of q to the nearest training sample (deg)).
+    """
+    c = p.copy()
+    q = q0.copy()
+    e = np.empty(3)
+    h = np.empty(X_train.shape[0])
+    step = math.inf
+    it = 0
+    converged = False
+    while it < max_iter:
+        it += 1
+        if it > 1:
+            status, q, meas = ik_kernels.continue_fixed(K, CH, F, c, q, max_move_deg, refine_tol_mm)
+            if status != ik_kernels.OK or meas < sin_tol:
+                return FP_UNCERTAIN, c, q, e, it, step, math.inf
+        _kriging_row(X_train, q, kinds, inv_len, a_rho, a_mu, h, e)
+        s2 = 0.0
+        for j in range(3):
+            cj = p[j] - e[j]
+            s2 += (cj - c[j]) ** 2
+            c[j] = cj
+        step = math.sqrt(s2)
+        if step < tol_mm:
+            converged = True
+            break
+    if not converged:
+        return FP_NOT_CONVERGED, c, q, e, it, step, math.inf
+    status, q, meas = ik_kernels.continue_fixed(K, CH, F, c, q, max_move_deg, refine_tol_mm)
+    if status != ik_kernels.OK or meas < sin_tol:
+        return FP_UNCERTAIN, c, q, e, it, step, math.inf
+    return FP_OK, c, q, e, it, step, nearest_distance(X_train, q.reshape(1, -1))[0]

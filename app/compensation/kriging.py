@@ -376,6 +376,12 @@ class KrigingModel(ErrorModel):
             self._a_mu,
         )
 
+    def compiled_joint_predictor(self) -> tuple[NDArray[Any], ...] | None:
+        """``(X_train, kinds, inv_len, a_rho, a_mu)`` of the dual form for joint input."""
+        if self.input_space != "joints":
+            return None
+        return self._X_train, self._kind_codes, self._inv_len, self._a_rho, self._a_mu
+
     # ------------------------------------------------------------------ state
 
     def _state(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:

@@ -797,6 +797,12 @@ class FixedOrientationIK:
             return
         self._F = kernels.fixed_orientation(self._consts[0], self.T, _tool4(self.tool))
 
+    @property
+    def compiled(self) -> tuple[NDArray[np.float64], ...] | None:
+        """``(K, CH, F)`` for :func:`app.kinematics.ik_kernels.continue_fixed` (compiled
+        loops that re-solve this orientation themselves), or None off exact Pieper rows."""
+        return None if self._consts is None else (*self._consts, self._F)
+
     def solve_near(self, position_mm: ArrayLike, seed_joints_deg: ArrayLike) -> NDArray[np.float64]:
         """Joints (6,) deg for this orientation at ``position_mm`` (3,), configuration
         nearest to ``seed_joints_deg``; raises :class:`IKError` like :func:`solve`."""

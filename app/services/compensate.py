@@ -38,11 +38,19 @@ from numpy.typing import NDArray
 from sqlalchemy import inspect as sa_inspect
 from sqlalchemy.orm import Session
 
+from app.compensation import kernels as comp_kernels
 from app.compensation.base import ErrorModel
 from app.db.models import ErrorModelRow, Robot
 from app.errors import ProblemError
 from app.kinematics import poses
-from app.kinematics.ik import FixedOrientationIK, IKError, solve, solve_batch
+from app.kinematics.ik import (
+    NEAR_MAX_MOVE_DEG,
+    REFINE_TOL_MM,
+    FixedOrientationIK,
+    IKError,
+    solve,
+    solve_batch,
+)
 from app.kinematics.model import KinematicModel
 from app.services import robots as robot_service
 from app.services.kinematics import kinematic_model
@@ -289,6 +297,50 @@ def _not_converged(step: float) -> RefusalError:
 # ---------------------------------------------------------------------------- one pose
 
 
+def _fixed_point(
+    rt: Route, ik: FixedOrientationIK, p: NDArray[np.float64], q: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]:
+    """``c + e(q(c)) = p`` from ``q = q(p)``: (command c, its joints, last e, iterations);
+    raises IKError or RefusalError (not_converged)."""
+    c = p
+    step = math.inf
+    for iterations in range(1, MAX_ITER + 1):
+        if iterations > 1 and rt.reads_joints:
+            q = ik.solve_near(c, q)
+        e = rt.model.predict_one(q, c)
+        c_new = p - e
+        d = c_new - c
+        step = math.sqrt(float(d @ d))
+        c = c_new
+        if step < TOL_MM:
+            break
+    else:
+        raise _not_converged(step)
+    # joints of the final command (the loop solved q for an earlier c)
+    return c, ik.solve_near(c, q), e, iterations
+
+
+def _fixed_point_compiled(
+    rt: Route, ik: FixedOrientationIK, p: NDArray[np.float64], q: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int, float] | None:
+    """:func:`_fixed_point` and the extrapolation distance in one compiled call where the
+    model and the robot allow it (joint-space kriging on exact Pieper rows); None otherwise
+    or when an IK step needs the general path (which then answers or refuses)."""
+    predictor = rt.model.compiled_joint_predictor()
+    consts = ik.compiled
+    if predictor is None or consts is None:
+        return None
+    sin_tol = math.sin(math.radians(ik.tol_deg))
+    status, c, q, e, iterations, step, dist = comp_kernels.fixed_point_kriging(
+        *consts, p, q, *predictor, TOL_MM, MAX_ITER, NEAR_MAX_MOVE_DEG, REFINE_TOL_MM, sin_tol
+    )
+    if status == comp_kernels.FP_NOT_CONVERGED:
+        raise _not_converged(step)
+    if status != comp_kernels.FP_OK:
+        return None
+    return c, q, e, iterations, dist
+
+
 def compensate_one(
     prep: Prepared,
     pose: list[float],
@@ -298,12 +350,10 @@ def compensate_one(
     turn: int | None = None,
 ) -> dict[str, Any]:
     """One desired pose (base frame, default tool) -> the answer dict, or raises RefusalError."""
-    px, py, pz = float(pose[0]), float(pose[1]), float(pose[2])
     TD = _pose_matrix(pose)
     rt = prep.route(TD)
     kin, Tm = prep.kin, rt.Tm
-    c = np.array([px, py, pz])
-    p = c.copy()
+    p = TD[:3, 3].copy()
     try:
         q = solve(
             kin,
@@ -314,24 +364,14 @@ def compensate_one(
             turn=turn if joints_hint is None else None,
         )
         ik = FixedOrientationIK(kin, TD, Tm)  # TD's orientation at every c
-        step = math.inf
-        for iterations in range(1, MAX_ITER + 1):
-            if iterations > 1 and rt.reads_joints:
-                q = ik.solve_near(c, q)
-            e = rt.model.predict_one(q, c)
-            c_new = p - e
-            d = c_new - c
-            step = math.sqrt(float(d @ d))
-            c = c_new
-            if step < TOL_MM:
-                break
+        fused = _fixed_point_compiled(rt, ik, p, q)
+        if fused is not None:
+            c, q, e, iterations, dist = fused
         else:
-            raise _not_converged(step)
-        # joints of the final command (the loop solved q for an earlier c)
-        q = ik.solve_near(c, q)
+            c, q, e, iterations = _fixed_point(rt, ik, p, q)
+            dist = rt.model.extrapolation_distance_one(q, c)
     except IKError as exc:
         raise _ik_refusal(exc) from None
-    dist = rt.model.extrapolation_distance_one(q, c)
     if dist > rt.threshold:
         raise _extrapolation(dist, rt.threshold)
     correction = c - p
@@ -552,7 +592,6 @@ def warm_up_kernels() -> float:
 def _warm_up() -> float:
     import time
 
-    from app.compensation import kernels as comp_kernels
     from app.kinematics import fk_kernels
     from app.kinematics.presets import PRESETS
 

@@ -1,0 +1,101 @@
+"""The /compensate fixed point in process (app.services.compensate): the compiled loop
+equals the general one, every answer solves c + e(q(c)) = p, and its joints reach c."""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+import pytest
+
+from app.compensation import create_model
+from app.kinematics import poses
+from app.kinematics.dh import fk_dh
+from app.kinematics.ik import FixedOrientationIK, solve
+from app.kinematics.model import KinematicModel
+from app.kinematics.presets import PRESETS
+from app.services import compensate as service
+
+PRESET = PRESETS["kuka-kr210-r2700"]
+ROBOT = PRESET.kinematics
+T0 = poses.pose_to_matrix(PRESET.default_tool)
+KIN = KinematicModel(ROBOT)
+CENTRE = np.array([5.0, -70.0, 100.0, 10.0, 40.0, 20.0])
+
+
+def _errors(q: np.ndarray) -> np.ndarray:
+    """A smooth millimetre-size error field of the joints (mm)."""
+    r = np.radians(q)
+    return np.stack(
+        [
+            0.8 * np.sin(r[:, 0] + r[:, 1]) + 0.3 * np.cos(2 * r[:, 3]),
+            0.6 * np.cos(r[:, 1] - r[:, 2]) + 0.2 * np.sin(r[:, 4]),
+            0.7 * np.sin(r[:, 2]) * np.cos(r[:, 5]) - 0.4,
+        ],
+        axis=1,
+    )
+
+
+def _prepared(kind: str) -> service.Prepared:
+    rng = np.random.default_rng(1)
+    q = CENTRE + rng.uniform(-15.0, 15.0, (300, 6))
+    xyz = fk_dh(ROBOT, q, T0)[:, :3, 3]
+    model = create_model(kind, {}).fit(q, xyz, _errors(q))
+    row = types.SimpleNamespace(id=1, correction_limit_mm=None)
+    return service.Prepared(row, row, model, KIN, T0, [service._global_route(model, T0, T0)], False)
+
+
+def _queries(n: int = 40) -> list[list[float]]:
+    q = CENTRE + np.random.default_rng(2).uniform(-12.0, 12.0, (n, 6))
+    return [poses.matrix_to_pose(T).tolist() for T in fk_dh(ROBOT, q, T0)]
+
+
+@pytest.mark.parametrize("kind", ["kriging", "elm", "idw"])
+def test_every_answer_solves_the_fixed_point_and_its_joints_reach_the_command(kind):
+    prep = _prepared(kind)
+    model = prep.routes[0].model
+    for pose in _queries():
+        out = service.compensate_one(prep, pose, joints_hint=CENTRE.tolist())
+        c = np.array([out["pose"][k] for k in "xyz"])
+        q = np.array(out["joints"])
+        np.testing.assert_allclose(fk_dh(ROBOT, q, T0)[:3, 3], c, atol=1e-8)
+        e = model.predict(q, c)
+        # stopped when a step was < TOL_MM; the contraction makes the residual smaller still
+        assert np.linalg.norm(c + e - np.array(pose[:3])) < service.TOL_MM
+        np.testing.assert_allclose(out["correction"], c - np.array(pose[:3]), atol=1e-12)
+
+
+def test_compiled_loop_equals_the_general_loop():
+    """Joint-space kriging runs the fixed point in one compiled call; the general Python
+    loop (predict_one + solve_near per iteration) gives the same iterates."""
+    prep = _prepared("kriging")
+    rt = prep.routes[0]
+    compiled = 0
+    for pose in _queries():
+        TD = service._pose_matrix(pose)
+        q0 = solve(KIN, TD, rt.Tm, seed_joints_deg=CENTRE)
+        ik = FixedOrientationIK(KIN, TD, rt.Tm)
+        p = TD[:3, 3].copy()
+        got = service._fixed_point_compiled(rt, ik, p, q0)
+        want = service._fixed_point(rt, ik, p, q0)
+        if got is None:
+            continue
+        compiled += 1
+        np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)  # command
+        np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-10)  # joints
+        np.testing.assert_allclose(got[2], want[2], rtol=0, atol=1e-12)  # last error
+        assert got[3] == want[3]  # iterations
+        assert got[4] == pytest.approx(rt.model.extrapolation_distance_one(want[1], want[0]))
+    assert compiled >= 35  # the compiled path is the usual one
+
+
+def test_batch_answers_as_the_single_path():
+    prep = _prepared("kriging")
+    queries = _queries(25)
+    batch = service.compensate_batch(prep, queries)
+    for pose, b in zip(queries, batch, strict=True):
+        one = service.compensate_one(prep, pose)
+        assert isinstance(b, dict)
+        np.testing.assert_allclose(b["joints"], one["joints"], atol=1e-9)
+        np.testing.assert_allclose(b["correction"], one["correction"], atol=1e-9)
+        assert b["iterations"] == one["iterations"]
