@@ -13,6 +13,798 @@ info:
     '
   version: 0.1.0
 paths:
+  /api/v1/robots/{robot_id}/compensate:
+    post:
+      tags:
+      - compensation
+      summary: Compensate
+      description: Desired TCP frame in, frame to command out; 422 with a ``code`` when refused.
+      operationId: compensate_api_v1_robots__robot_id__compensate_post
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: robot_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 1
+          title: Robot Id
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/CompensateRequest'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CompensateOut'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Conflict
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: 'Too Many Requests: this API key''s rate limit is exhausted (see Retry-After)'
+          headers:
+            Retry-After:
+              description: seconds to wait
+              schema:
+                type: integer
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /api/v1/robots/{robot_id}/compensate/batch:
+    post:
+      tags:
+      - compensation
+      summary: Compensate Batch
+      description: One result per pose, in order; a refused pose gets an error entry, not a guess.
+      operationId: compensate_batch_api_v1_robots__robot_id__compensate_batch_post
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: robot_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 1
+          title: Robot Id
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/BatchRequest'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/BatchOut'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Conflict
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '429':
+          description: 'Too Many Requests: this API key''s rate limit is exhausted (see Retry-After)'
+          headers:
+            Retry-After:
+              description: seconds to wait
+              schema:
+                type: integer
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /api/v1/audit:
+    get:
+      tags:
+      - compensation
+      summary: Audit
+      description: The compensation audit log, newest first (pending spool entries are flushed first).
+      operationId: audit_api_v1_audit_get
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: robot_id
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: integer
+            maximum: 2147483647
+            minimum: 1
+          - type: 'null'
+          title: Robot Id
+      - name: since
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Since
+      - name: offset
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 0
+          default: 0
+          title: Offset
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000
+          minimum: 1
+          default: 100
+          title: Limit
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/AuditPage'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Conflict
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+    delete:
+      tags:
+      - compensation
+      summary: Prune Audit
+      description: 'Retention: delete entries older than ``before`` (admin only; nobody may edit one).
+
+
+        The prune is itself recorded in the audit log, in the same transaction as the deletion,
+
+        so the log always says who removed what.'
+      operationId: prune_audit_api_v1_audit_delete
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: before
+        in: query
+        required: true
+        schema:
+          type: string
+          format: date-time
+          description: delete entries recorded before this instant
+          title: Before
+        description: delete entries recorded before this instant
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/AuditPruneOut'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Conflict
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /api/v1/pcs/840d/{robot_id}/settings:
+    get:
+      tags:
+      - 840d
+      summary: Get Settings
+      description: 'The robot''s 840D settings; ``configured: false`` and the documented defaults (ORIRPY,
+
+        A2 B2 C2, KUKA X -> NC Z, WCS = base, R100..R119, ``H10=<id>`` / ``; PCS``) when unset.'
+      operationId: get_settings_api_v1_pcs_840d__robot_id__settings_get
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: robot_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 1
+          title: Robot Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PcsSettingsOut'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Conflict
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+    put:
+      tags:
+      - 840d
+      summary: Put Settings
+      description: Replace the robot's 840D settings (omitted parts take their defaults).
+      operationId: put_settings_api_v1_pcs_840d__robot_id__settings_put
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: robot_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 1
+          title: Robot Id
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/PcsSettingsIn'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PcsSettingsOut'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Conflict
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /api/v1/pcs/840d/{robot_id}/exchange:
+    post:
+      tags:
+      - 840d
+      summary: Exchange
+      description: 'One R block in, exactly the R values to write back out (write them in the given order:
+
+        R[B+0] comes last).
+
+
+        Always 200 for a block: a refusal (-1..-8), a protocol error of the block itself (bad
+
+        handshake -20, missing slot -21, NaN or a non-number -22, sequence -23, point id -24,
+
+        bad key -25) and a robopcs failure (-99) are answered with the negative code in R[B+0]
+
+        and R[B+15] and the echoed sequence, so the NC program can branch; the reason is in
+
+        ``detail`` and in the audit log. HTTP errors only for what no NC block causes: 401/403,
+
+        an unknown robot (404), a body that is not ``{"r": map or list}`` (422).'
+      operationId: exchange_api_v1_pcs_840d__robot_id__exchange_post
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: robot_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 1
+          title: Robot Id
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ExchangeRequest'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ExchangeOut'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Conflict
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /api/v1/pcs/840d/{robot_id}/nc-programs/compensate:
+    post:
+      tags:
+      - 840d
+      summary: Compensate Program
+      description: 'Rewrite the lines marked ``H10=<id>`` (or ``; PCS``) with compensated coordinates.
+
+
+        Body: the program as ``text/plain`` (charset from the header, default UTF-8) or JSON
+
+        ``{"program": ..., "decimals": 3}``. Every byte outside the rewritten words is kept; each
+
+        marked line has a report entry (a refused point keeps its text and names the code). 422
+
+        with a code when no model can answer at all (``no_active_model``).'
+      operationId: compensate_program_api_v1_pcs_840d__robot_id__nc_programs_compensate_post
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: robot_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 1
+          title: Robot Id
+      - name: decimals
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 9
+          minimum: 0
+          description: text/plain only
+          default: 3
+          title: Decimals
+        description: text/plain only
+      - name: angle_decimals
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: integer
+            maximum: 9
+            minimum: 0
+          - type: 'null'
+          description: text/plain only
+          title: Angle Decimals
+        description: text/plain only
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/NcCompensateOut'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: the model is not ready
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $defs:
+                Pose:
+                  additionalProperties: false
+                  description: Position (mm) and KUKA A, B, C (deg, intrinsic Z-Y'-X'').
+                  properties:
+                    x:
+                      title: X
+                      type: number
+                    y:
+                      title: Y
+                      type: number
+                    z:
+                      title: Z
+                      type: number
+                    a:
+                      default: 0.0
+                      title: A
+                      type: number
+                    b:
+                      default: 0.0
+                      title: B
+                      type: number
+                    c:
+                      default: 0.0
+                      title: C
+                      type: number
+                  required:
+                  - x
+                  - y
+                  - z
+                  title: Pose
+                  type: object
+              additionalProperties: false
+              properties:
+                program:
+                  description: MPF/SPF text
+                  maxLength: 16000000
+                  title: Program
+                  type: string
+                decimals:
+                  default: 3
+                  description: decimals of rewritten X, Y, Z
+                  maximum: 9
+                  minimum: 0
+                  title: Decimals
+                  type: integer
+                angle_decimals:
+                  anyOf:
+                  - maximum: 9
+                    minimum: 0
+                    type: integer
+                  - type: 'null'
+                  description: 'default: decimals'
+                  title: Angle Decimals
+                base_T_wcs:
+                  anyOf:
+                  - $ref: '#/$defs/Pose'
+                  - type: 'null'
+                  description: 'default: the robot''s setting'
+                model_id:
+                  anyOf:
+                  - maximum: 2147483647
+                    minimum: 1
+                    type: integer
+                  - type: 'null'
+                  description: 'default: the robot''s active model'
+                  title: Model Id
+              required:
+              - program
+              title: NcCompensateRequest
+              type: object
+          text/plain:
+            schema:
+              type: string
+            example: 'N10 G90 G54 ORIRPY
+
+              N20 G1 X=10 Y=20 Z=30 A2=0 B2=0 C2=0 H10=1
+
+              '
   /health:
     get:
       tags:
@@ -2897,798 +3689,6 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-  /api/v1/robots/{robot_id}/compensate:
-    post:
-      tags:
-      - compensation
-      summary: Compensate
-      description: Desired TCP frame in, frame to command out; 422 with a ``code`` when refused.
-      operationId: compensate_api_v1_robots__robot_id__compensate_post
-      security:
-      - APIKeyHeader: []
-      parameters:
-      - name: robot_id
-        in: path
-        required: true
-        schema:
-          type: integer
-          maximum: 2147483647
-          minimum: 1
-          title: Robot Id
-      requestBody:
-        required: true
-        content:
-          application/json:
-            schema:
-              $ref: '#/components/schemas/CompensateRequest'
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/CompensateOut'
-        '401':
-          description: Unauthorized
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '403':
-          description: Forbidden
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: Not Found
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: Conflict
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '413':
-          description: Request Entity Too Large
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '415':
-          description: Unsupported Media Type
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: Unprocessable Entity
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: Service Unavailable
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '429':
-          description: 'Too Many Requests: this API key''s rate limit is exhausted (see Retry-After)'
-          headers:
-            Retry-After:
-              description: seconds to wait
-              schema:
-                type: integer
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-  /api/v1/robots/{robot_id}/compensate/batch:
-    post:
-      tags:
-      - compensation
-      summary: Compensate Batch
-      description: One result per pose, in order; a refused pose gets an error entry, not a guess.
-      operationId: compensate_batch_api_v1_robots__robot_id__compensate_batch_post
-      security:
-      - APIKeyHeader: []
-      parameters:
-      - name: robot_id
-        in: path
-        required: true
-        schema:
-          type: integer
-          maximum: 2147483647
-          minimum: 1
-          title: Robot Id
-      requestBody:
-        required: true
-        content:
-          application/json:
-            schema:
-              $ref: '#/components/schemas/BatchRequest'
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/BatchOut'
-        '401':
-          description: Unauthorized
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '403':
-          description: Forbidden
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: Not Found
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: Conflict
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '413':
-          description: Request Entity Too Large
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '415':
-          description: Unsupported Media Type
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: Unprocessable Entity
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: Service Unavailable
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '429':
-          description: 'Too Many Requests: this API key''s rate limit is exhausted (see Retry-After)'
-          headers:
-            Retry-After:
-              description: seconds to wait
-              schema:
-                type: integer
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-  /api/v1/audit:
-    get:
-      tags:
-      - compensation
-      summary: Audit
-      description: The compensation audit log, newest first (pending spool entries are flushed first).
-      operationId: audit_api_v1_audit_get
-      security:
-      - APIKeyHeader: []
-      parameters:
-      - name: robot_id
-        in: query
-        required: false
-        schema:
-          anyOf:
-          - type: integer
-            maximum: 2147483647
-            minimum: 1
-          - type: 'null'
-          title: Robot Id
-      - name: since
-        in: query
-        required: false
-        schema:
-          anyOf:
-          - type: string
-            format: date-time
-          - type: 'null'
-          title: Since
-      - name: offset
-        in: query
-        required: false
-        schema:
-          type: integer
-          maximum: 2147483647
-          minimum: 0
-          default: 0
-          title: Offset
-      - name: limit
-        in: query
-        required: false
-        schema:
-          type: integer
-          maximum: 1000
-          minimum: 1
-          default: 100
-          title: Limit
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/AuditPage'
-        '401':
-          description: Unauthorized
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '403':
-          description: Forbidden
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: Not Found
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: Conflict
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '413':
-          description: Request Entity Too Large
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '415':
-          description: Unsupported Media Type
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: Unprocessable Entity
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: Service Unavailable
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-    delete:
-      tags:
-      - compensation
-      summary: Prune Audit
-      description: 'Retention: delete entries older than ``before`` (admin only; nobody may edit one).
-
-
-        The prune is itself recorded in the audit log, in the same transaction as the deletion,
-
-        so the log always says who removed what.'
-      operationId: prune_audit_api_v1_audit_delete
-      security:
-      - APIKeyHeader: []
-      parameters:
-      - name: before
-        in: query
-        required: true
-        schema:
-          type: string
-          format: date-time
-          description: delete entries recorded before this instant
-          title: Before
-        description: delete entries recorded before this instant
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/AuditPruneOut'
-        '401':
-          description: Unauthorized
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '403':
-          description: Forbidden
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: Not Found
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: Conflict
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '413':
-          description: Request Entity Too Large
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '415':
-          description: Unsupported Media Type
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: Unprocessable Entity
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: Service Unavailable
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-  /api/v1/pcs/840d/{robot_id}/settings:
-    get:
-      tags:
-      - 840d
-      summary: Get Settings
-      description: 'The robot''s 840D settings; ``configured: false`` and the documented defaults (ORIRPY,
-
-        A2 B2 C2, KUKA X -> NC Z, WCS = base, R100..R119, ``H10=<id>`` / ``; PCS``) when unset.'
-      operationId: get_settings_api_v1_pcs_840d__robot_id__settings_get
-      security:
-      - APIKeyHeader: []
-      parameters:
-      - name: robot_id
-        in: path
-        required: true
-        schema:
-          type: integer
-          maximum: 2147483647
-          minimum: 1
-          title: Robot Id
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/PcsSettingsOut'
-        '401':
-          description: Unauthorized
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '403':
-          description: Forbidden
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: Not Found
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: Conflict
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '413':
-          description: Request Entity Too Large
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '415':
-          description: Unsupported Media Type
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: Unprocessable Entity
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: Service Unavailable
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-    put:
-      tags:
-      - 840d
-      summary: Put Settings
-      description: Replace the robot's 840D settings (omitted parts take their defaults).
-      operationId: put_settings_api_v1_pcs_840d__robot_id__settings_put
-      security:
-      - APIKeyHeader: []
-      parameters:
-      - name: robot_id
-        in: path
-        required: true
-        schema:
-          type: integer
-          maximum: 2147483647
-          minimum: 1
-          title: Robot Id
-      requestBody:
-        required: true
-        content:
-          application/json:
-            schema:
-              $ref: '#/components/schemas/PcsSettingsIn'
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/PcsSettingsOut'
-        '401':
-          description: Unauthorized
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '403':
-          description: Forbidden
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: Not Found
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: Conflict
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '413':
-          description: Request Entity Too Large
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '415':
-          description: Unsupported Media Type
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: Unprocessable Entity
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: Service Unavailable
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-  /api/v1/pcs/840d/{robot_id}/exchange:
-    post:
-      tags:
-      - 840d
-      summary: Exchange
-      description: 'One R block in, exactly the R values to write back out (write them in the given order:
-
-        R[B+0] comes last).
-
-
-        Always 200 for a block: a refusal (-1..-8), a protocol error of the block itself (bad
-
-        handshake -20, missing slot -21, NaN or a non-number -22, sequence -23, point id -24,
-
-        bad key -25) and a robopcs failure (-99) are answered with the negative code in R[B+0]
-
-        and R[B+15] and the echoed sequence, so the NC program can branch; the reason is in
-
-        ``detail`` and in the audit log. HTTP errors only for what no NC block causes: 401/403,
-
-        an unknown robot (404), a body that is not ``{"r": map or list}`` (422).'
-      operationId: exchange_api_v1_pcs_840d__robot_id__exchange_post
-      security:
-      - APIKeyHeader: []
-      parameters:
-      - name: robot_id
-        in: path
-        required: true
-        schema:
-          type: integer
-          maximum: 2147483647
-          minimum: 1
-          title: Robot Id
-      requestBody:
-        required: true
-        content:
-          application/json:
-            schema:
-              $ref: '#/components/schemas/ExchangeRequest'
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ExchangeOut'
-        '401':
-          description: Unauthorized
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '403':
-          description: Forbidden
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: Not Found
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: Conflict
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '413':
-          description: Request Entity Too Large
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '415':
-          description: Unsupported Media Type
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: Unprocessable Entity
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: Service Unavailable
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-  /api/v1/pcs/840d/{robot_id}/nc-programs/compensate:
-    post:
-      tags:
-      - 840d
-      summary: Compensate Program
-      description: 'Rewrite the lines marked ``H10=<id>`` (or ``; PCS``) with compensated coordinates.
-
-
-        Body: the program as ``text/plain`` (charset from the header, default UTF-8) or JSON
-
-        ``{"program": ..., "decimals": 3}``. Every byte outside the rewritten words is kept; each
-
-        marked line has a report entry (a refused point keeps its text and names the code). 422
-
-        with a code when no model can answer at all (``no_active_model``).'
-      operationId: compensate_program_api_v1_pcs_840d__robot_id__nc_programs_compensate_post
-      security:
-      - APIKeyHeader: []
-      parameters:
-      - name: robot_id
-        in: path
-        required: true
-        schema:
-          type: integer
-          maximum: 2147483647
-          minimum: 1
-          title: Robot Id
-      - name: decimals
-        in: query
-        required: false
-        schema:
-          type: integer
-          maximum: 9
-          minimum: 0
-          description: text/plain only
-          default: 3
-          title: Decimals
-        description: text/plain only
-      - name: angle_decimals
-        in: query
-        required: false
-        schema:
-          anyOf:
-          - type: integer
-            maximum: 9
-            minimum: 0
-          - type: 'null'
-          description: text/plain only
-          title: Angle Decimals
-        description: text/plain only
-      responses:
-        '200':
-          description: Successful Response
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/NcCompensateOut'
-        '401':
-          description: Unauthorized
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '403':
-          description: Forbidden
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: Not Found
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: the model is not ready
-        '413':
-          description: Request Entity Too Large
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '415':
-          description: Unsupported Media Type
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: Unprocessable Entity
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: Service Unavailable
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-      requestBody:
-        required: true
-        content:
-          application/json:
-            schema:
-              $defs:
-                Pose:
-                  additionalProperties: false
-                  description: Position (mm) and KUKA A, B, C (deg, intrinsic Z-Y'-X'').
-                  properties:
-                    x:
-                      title: X
-                      type: number
-                    y:
-                      title: Y
-                      type: number
-                    z:
-                      title: Z
-                      type: number
-                    a:
-                      default: 0.0
-                      title: A
-                      type: number
-                    b:
-                      default: 0.0
-                      title: B
-                      type: number
-                    c:
-                      default: 0.0
-                      title: C
-                      type: number
-                  required:
-                  - x
-                  - y
-                  - z
-                  title: Pose
-                  type: object
-              additionalProperties: false
-              properties:
-                program:
-                  description: MPF/SPF text
-                  maxLength: 16000000
-                  title: Program
-                  type: string
-                decimals:
-                  default: 3
-                  description: decimals of rewritten X, Y, Z
-                  maximum: 9
-                  minimum: 0
-                  title: Decimals
-                  type: integer
-                angle_decimals:
-                  anyOf:
-                  - maximum: 9
-                    minimum: 0
-                    type: integer
-                  - type: 'null'
-                  description: 'default: decimals'
-                  title: Angle Decimals
-                base_T_wcs:
-                  anyOf:
-                  - $ref: '#/$defs/Pose'
-                  - type: 'null'
-                  description: 'default: the robot''s setting'
-                model_id:
-                  anyOf:
-                  - maximum: 2147483647
-                    minimum: 1
-                    type: integer
-                  - type: 'null'
-                  description: 'default: the robot''s active model'
-                  title: Model Id
-              required:
-              - program
-              title: NcCompensateRequest
-              type: object
-          text/plain:
-            schema:
-              type: string
-            example: 'N10 G90 G54 ORIRPY
-
-              N20 G1 X=10 Y=20 Z=30 A2=0 B2=0 C2=0 H10=1
-
-              '
   /api/v1/campaigns/{campaign_id}/semivariogram:
     get:
       tags:

@@ -48,10 +48,13 @@ intrinsic Z-Y'-X''. Every `/api/v1` route needs an `X-API-Key` header. Errors ar
 """
 
 
-def _warm_up() -> None:
+def _warm_up(state: Any) -> None:
     from app.services.compensate import warm_up_kernels
 
     log.info("compiled kernels ready in %.2f s", warm_up_kernels())
+    # from now on /compensate computes on the event loop (routes/compensation.py): before,
+    # a kernel still compiling would have held the loop, so it uses a worker thread
+    state.kernels_warm = True
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -65,7 +68,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.audit.start()
         # Compiled kernels load from numba's cache (or compile on a fresh install) in a
         # thread: the service listens at once, a first /compensate waits for them.
-        threading.Thread(target=_warm_up, name="robopcs-warm-up", daemon=True).start()
+        threading.Thread(
+            target=_warm_up, args=(app.state,), name="robopcs-warm-up", daemon=True
+        ).start()
         yield
         app.state.audit.stop()
         app.state.jobs.shutdown()
@@ -85,23 +90,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.model_cache = ModelCache()
     app.state.jobs = make_job_runner(settings)
     app.state.audit = AuditSpool(app.state.sessionmaker)
+    app.state.kernels_warm = False  # set by _warm_up once the compiled kernels are loaded
     app.state.bootstrap_key_hash = (
         hash_key(settings.admin_key.get_secret_value()) if settings.admin_key else None
     )
 
     errors.install(app)
-    app.include_router(health.router)
-    app.include_router(keys.router)
-    app.include_router(robots.router)
-    app.include_router(kinematics.router)
-    app.include_router(calibration.router)
-    app.include_router(campaigns.router)
-    app.include_router(imports.router)
-    app.include_router(models.router)
-    app.include_router(compensation.router)
-    app.include_router(pcs.router)
-    app.include_router(analysis.router)
-    app.include_router(ui.router)
+    # FastAPI matches a request against the routes one by one (~3 us each): the routers a
+    # controller calls in a loop (/compensate, the 840D exchange) come first. No other
+    # router's route matches their paths, so the order changes only the time spent (and the
+    # order of the OpenAPI document).
+    for module in (compensation, pcs, health, keys, robots, kinematics, calibration, campaigns,
+                   imports, models, analysis, ui):  # fmt: skip
+        app.include_router(module.router)
 
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
     ratelimit.install(app, rate_per_s=settings.rate_limit_per_s, burst=settings.rate_limit_burst)

@@ -69,8 +69,11 @@ class RedactSecrets(logging.Filter):
 
     def scrub(self, text: str) -> str:
         for secret in self.secrets:
-            text = text.replace(secret, REDACTED)
-        return TOKEN_RE.sub(REDACTED, text)
+            if secret in text:
+                text = text.replace(secret, REDACTED)
+        # every issued key starts "rpcs_": a substring test spares the regex on the clean
+        # text of nearly every record (the access log scrubs four strings per request)
+        return TOKEN_RE.sub(REDACTED, text) if "rpcs_" in text else text
 
     def filter(self, record: logging.LogRecord) -> bool:
         message = record.getMessage()
@@ -118,17 +121,33 @@ class ObservabilityMiddleware:
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
+        # (method, route template, status) -> (counter, histogram) children: ``labels()``
+        # checks and converts its arguments under a lock on every call. Bounded as the
+        # metric's own label set is (the same keys).
+        self._children: dict[tuple[str, str, int], tuple[Any, Any]] = {}
+
+    def _metrics(self, method: str, template: str, status: int) -> tuple[Any, Any]:
+        key = (method, template, status)
+        children = self._children.get(key)
+        if children is None:
+            children = (
+                REQUESTS.labels(method, template, str(status)),
+                LATENCY.labels(method, template),
+            )
+            self._children[key] = children
+        return children
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
         start = time.perf_counter()
-        status = {"code": 500}
+        status = 500
 
         async def send_wrapper(message: Message) -> None:
+            nonlocal status
             if message["type"] == "http.response.start":
-                status["code"] = message["status"]
+                status = message["status"]
             await send(message)
 
         try:
@@ -137,25 +156,28 @@ class ObservabilityMiddleware:
             elapsed = time.perf_counter() - start
             route = scope.get("route")
             template = getattr(route, "path", None) or "unmatched"
-            REQUESTS.labels(scope["method"], template, str(status["code"])).inc()
-            LATENCY.labels(scope["method"], template).observe(elapsed)
-            state = scope.get("state") or {}
-            principal = state.get("principal")
-            access_log.info(
-                "%s %s %s",
-                scope["method"],
-                scope["path"],
-                status["code"],
-                extra={
-                    "fields": {
-                        "method": scope["method"],
-                        "path": scope["path"],
-                        "status": status["code"],
-                        "ms": round(elapsed * 1000, 3),
-                        "key_name": getattr(principal, "name", None),
-                    }
-                },
-            )
+            method = scope["method"]
+            count, latency = self._metrics(method, template, status)
+            count.inc()
+            latency.observe(elapsed)
+            if access_log.isEnabledFor(logging.INFO):  # the record costs more than the check
+                state = scope.get("state") or {}
+                principal = state.get("principal")
+                access_log.info(
+                    "%s %s %s",
+                    method,
+                    scope["path"],
+                    status,
+                    extra={
+                        "fields": {
+                            "method": method,
+                            "path": scope["path"],
+                            "status": status,
+                            "ms": round(elapsed * 1000, 3),
+                            "key_name": getattr(principal, "name", None),
+                        }
+                    },
+                )
 
 
 class BodySizeLimitMiddleware:
@@ -171,16 +193,19 @@ class BodySizeLimitMiddleware:
             return
         headers = dict(scope.get("headers") or [])
         declared = headers.get(b"content-length")
-        too_big = problem_response(
-            413, f"request body larger than {self.max_bytes} bytes", title="Payload Too Large"
-        )
         if declared is not None:
             try:
-                if int(declared) > self.max_bytes:
-                    await too_big(scope, receive, send)
-                    return
+                too_big = int(declared) > self.max_bytes
             except ValueError:
-                pass
+                too_big = False
+            if too_big:  # the problem body is built only for a refusal (it costs ~20 us)
+                response = problem_response(
+                    413,
+                    f"request body larger than {self.max_bytes} bytes",
+                    title="Payload Too Large",
+                )
+                await response(scope, receive, send)
+                return
         received = 0
 
         async def limited_receive() -> Message:

@@ -74,16 +74,28 @@ class KeyCache:
             self._items.clear()
 
 
+BOOTSTRAP_ADMIN = Principal(name="bootstrap-admin", role="admin")
+
+
+def cached_principal(*, key: str, bootstrap_hash: str | None, cache: KeyCache) -> Principal | None:
+    """The principal for ``key`` when it is known without the database (the bootstrap key,
+    or a key verified less than the cache TTL ago); None means "ask the database"
+    (:func:`authenticate`), not "unknown". Touches no database, so an async route may call
+    it on the event loop."""
+    h = hash_key(key)
+    if bootstrap_hash is not None and hmac.compare_digest(h, bootstrap_hash):
+        return BOOTSTRAP_ADMIN
+    return cache.get(h)
+
+
 def authenticate(
     *, db: Session, key: str, bootstrap_hash: str | None, cache: KeyCache
 ) -> Principal | None:
     """The principal for a presented key, or None."""
+    known = cached_principal(key=key, bootstrap_hash=bootstrap_hash, cache=cache)
+    if known is not None:
+        return known
     h = hash_key(key)
-    if bootstrap_hash is not None and hmac.compare_digest(h, bootstrap_hash):
-        return Principal(name="bootstrap-admin", role="admin")
-    cached = cache.get(h)
-    if cached is not None:
-        return cached
     try:
         row = db.scalar(select(ApiKey).where(ApiKey.key_hash == h, ApiKey.revoked_at.is_(None)))
     except (DBAPIError, SQLAlchemyTimeoutError):

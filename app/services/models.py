@@ -246,6 +246,15 @@ class ModelCache:
         with self._lock:
             self._active.pop(robot_id, None)
 
+    def fresh_active_id(self, robot_id: int) -> tuple[bool, int | None]:
+        """(True, id) when ``robot_id``'s active model id (None: no active model) was read
+        less than ``active_ttl_s`` ago, so :meth:`active_model_id` would answer it without
+        the database; (False, None) otherwise. Touches no database (event loop safe)."""
+        hit = self._active.get(robot_id)  # one dict read: atomic, no lock needed
+        if hit is not None and time.monotonic() - hit[1] < self.active_ttl_s:
+            return True, hit[0]
+        return False, None
+
     def active_model_id(self, db: Session, robot_id: int) -> int | None:
         now = time.monotonic()
         with self._lock:

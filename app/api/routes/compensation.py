@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import logging
 from datetime import UTC, datetime
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel
 from sqlalchemy import delete, func, select
 from sqlalchemy.exc import DBAPIError
@@ -55,28 +56,61 @@ def prepare_with_fallback(
     return prep
 
 
+def kept_preparation(
+    cache: ModelCache, robot_id: int, model_id: int | None
+) -> service.Prepared | None:
+    """What :func:`prepare_with_fallback` would return without asking the database, or None
+    when it would have to ask. Touches no database, so the async route calls it on the
+    event loop.
+
+    An explicit model: the last good preparation for (robot, model) (robots and ready
+    models never change). The active model: the last good one for (robot, active) while
+    the active-model id is fresh (``ModelCache.active_ttl_s``), so an activation on any
+    replica is seen within that time, exactly as ``service.prepare`` sees it."""
+    if model_id is not None:
+        return cache.last_prepared((robot_id, model_id))
+    fresh, active = cache.fresh_active_id(robot_id)
+    if not fresh or active is None:  # stale, or no active model: the database decides
+        return None
+    prep = cache.last_prepared((robot_id, None))
+    return prep if prep is not None and prep.model_id == active else None
+
+
+def _prepare_in_thread(state: Any, robot_id: int, model_id: int | None) -> service.Prepared:
+    """:func:`prepare_with_fallback` with a session of its own (worker thread: it queries)."""
+    with state.sessionmaker() as db:
+        return prepare_with_fallback(
+            db=db, cache=state.model_cache, robot_id=robot_id, model_id=model_id
+        )
+
+
 @router.post(
     "/robots/{robot_id}/compensate", response_model=CompensateOut, responses={429: RESPONSE_429}
 )
-def compensate(
-    robot_id: PathId, body: CompensateRequest, request: Request, db: SessionDep, who: HmiDep
-) -> CompensateOut:
+async def compensate(
+    robot_id: PathId, body: CompensateRequest, request: Request, who: HmiDep
+) -> Response:
     """Desired TCP frame in, frame to command out; 422 with a ``code`` when refused."""
-    spool = request.app.state.audit
+    # Async, and on the event loop: the answer is ~0.1 ms of GIL-bound numerics, cheaper
+    # than the thread-pool hops a sync route costs (endpoint, session, response check).
+    # Only a preparation the caches cannot give (first request for a robot and model, the
+    # active-model id older than its TTL) goes to a worker thread with a database session,
+    # and so does the computation until the compiled kernels are loaded (main._warm_up):
+    # nothing that can block on the database or on a compilation runs on the loop.
+    state = request.app.state
     req = body.model_dump(exclude_none=True)
     try:
-        prep = prepare_with_fallback(
-            db=db, cache=request.app.state.model_cache, robot_id=robot_id, model_id=body.model_id
-        )
-        out = service.compensate_one(
-            prep,
-            body.pose.as_list(),
-            joints_hint=body.joints_hint,
-            status=body.status,
-            turn=body.turn,
-        )
+        prep = kept_preparation(state.model_cache, robot_id, body.model_id)
+        if prep is None:
+            prep = await run_in_threadpool(_prepare_in_thread, state, robot_id, body.model_id)
+        args = (prep, body.pose.as_list())
+        kw = {"joints_hint": body.joints_hint, "status": body.status, "turn": body.turn}
+        if state.kernels_warm:
+            out = service.compensate_one(*args, **kw)
+        else:  # kernels still loading (start-up): wait for them off the loop
+            out = await run_in_threadpool(service.compensate_one, *args, **kw)
     except ProblemError as exc:
-        spool.record(
+        state.audit.record(
             robot_id=robot_id,
             model_id=body.model_id,
             api_key_name=who.name,
@@ -87,7 +121,7 @@ def compensate(
             response={"status": exc.status, "detail": exc.detail},
         )
         raise
-    spool.record(
+    state.audit.record(
         robot_id=robot_id,
         model_id=out["model_id"],
         api_key_name=who.name,
@@ -97,7 +131,16 @@ def compensate(
         request=req,
         response=out,
     )
-    return CompensateOut.model_validate(out)
+    # validated and serialised once (FastAPI would validate the model again, then dump it);
+    # the bytes are those of ``response_model`` (by alias, nothing excluded)
+    return _json(CompensateOut.model_validate(out))
+
+
+def _json(model: BaseModel) -> Response:
+    """``model`` as the JSON response FastAPI would have built from ``response_model``."""
+    return Response(
+        model.__pydantic_serializer__.to_json(model, by_alias=True), media_type="application/json"
+    )
 
 
 @router.post(
@@ -105,7 +148,7 @@ def compensate(
 )
 def compensate_batch(
     robot_id: PathId, body: BatchRequest, request: Request, db: SessionDep, who: HmiDep
-) -> BatchOut:
+) -> Response:
     """One result per pose, in order; a refused pose gets an error entry, not a guess."""
     prep = prepare_with_fallback(
         db=db, cache=request.app.state.model_cache, robot_id=robot_id, model_id=body.model_id
@@ -133,7 +176,7 @@ def compensate_batch(
         request={"poses": len(body.poses), "model_id": body.model_id},
         response={"results": [it.model_dump(exclude_none=True) for it in items]},
     )
-    return BatchOut(results=items)
+    return _json(BatchOut(results=items))
 
 
 @router.get("/audit", response_model=AuditPage)
