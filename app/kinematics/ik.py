@@ -739,20 +739,21 @@ def _solve_one_pieper(
     K, CH = consts
     seed = model.home_deg if seed_joints_deg is None else seed_joints_deg
     seed = np.ascontiguousarray(seed, dtype=float).reshape(6)
+    sin_tol = math.sin(math.radians(tol_deg))
     status, q, meas = kernels.solve_seeded(
-        K, CH, np.ascontiguousarray(T, dtype=float), _tool4(tool), seed, REFINE_TOL_MM
+        K, CH, np.ascontiguousarray(T, dtype=float), _tool4(tool), seed, REFINE_TOL_MM, sin_tol
     )
     if status == kernels.FALLBACK:
         return None
     if status != kernels.OK:
         code = "joint_limits" if status == kernels.JOINT_LIMITS else "unreachable"
         raise IKError(code, _detail(code, tol_deg, math.nan))
-    if meas < math.sin(math.radians(tol_deg)):
+    if meas < sin_tol:
         raise IKError("near_singularity", _detail("near_singularity", tol_deg, meas))
     return q
 
 
-NEAR_MAX_MOVE_DEG = 0.1
+NEAR_MAX_MOVE_DEG = kernels.CONTINUE_MAX_MOVE_DEG
 """:class:`FixedOrientationIK` continues the seed's branch only for moves up to this
 (Euclidean, axis degrees): every other branch of a configuration that is not refused as
 near-singular lies at least ~0.8 deg away in some axis (the singularity measures bound the
@@ -887,10 +888,11 @@ def solve_batch(
     m = T.shape[0]
     seed = seed_joints_deg if seed_joints_deg is not None else model.home_deg
     seeds = np.ascontiguousarray(np.broadcast_to(np.asarray(seed, dtype=float), (m, 6)))
+    sin_tol = math.sin(math.radians(singularity_tol_deg))
     status, q, meas = kernels.solve_seeded_batch(
-        consts[0], consts[1], np.ascontiguousarray(T), _tool4(tool), seeds, REFINE_TOL_MM
+        consts[0], consts[1], np.ascontiguousarray(T), _tool4(tool), seeds, REFINE_TOL_MM, sin_tol
     )
-    sing = (status == kernels.OK) & (meas < math.sin(math.radians(singularity_tol_deg)))
+    sing = (status == kernels.OK) & (meas < sin_tol)
     codes: list[str | None] = [None] * m
     for i in np.flatnonzero((status != kernels.OK) | sing):
         codes[i] = _KERNEL_CODES.get(int(status[i]), "near_singularity")

@@ -37,6 +37,10 @@ BINV = 40  # base_T_0^-1, top 3 rows (12)
 LO, HI, SC, SH = 52, 58, 64, 70  # axis limits (deg), q -> theta scale and shift (6 each)
 K_SIZE = 76
 
+CONTINUE_MAX_MOVE_DEG = 0.1
+"""``ik.NEAR_MAX_MOVE_DEG``: within this move from the seed the continued branch is the
+nearest one (the argument is given there)."""
+
 WRIST_LOCK = 1e-12
 """Below this sin(theta5) the wrist split is fixed (as ``ik._wrist_lock``)."""
 
@@ -213,20 +217,24 @@ def fk_error(K: NDArray, CH: NDArray, q: NDArray, RW: NDArray, pW: NDArray, leve
     """TCP-equivalent distance (mm) of the {W} pose of axis values ``q`` (deg) to the
     target (R_W, p_W): position error + lever x rotation angle (as ``ik._pose_error``).
     Forward kinematics chains pinocchio's joint placements (revolute z joints)."""
+    # R, p chained in place (no temporaries: this runs once per IK answer)
     R = np.eye(3)
     p = np.zeros(3)
+    Rn = np.empty((3, 3))
     n = CH.shape[0] - 1
-    for i in range(n):
-        p = p + R @ CH[i, 3]
-        R = R @ CH[i, :3]
-        th = q[i] * K[SC + i] + K[SH + i]
-        c, s = math.cos(th), math.sin(th)
+    for i in range(n + 1):
         for r in range(3):
-            x, y = R[r, 0], R[r, 1]
-            R[r, 0] = c * x + s * y
-            R[r, 1] = c * y - s * x
-    p = p + R @ CH[n, 3]
-    R = R @ CH[n, :3]
+            p[r] += R[r, 0] * CH[i, 3, 0] + R[r, 1] * CH[i, 3, 1] + R[r, 2] * CH[i, 3, 2]
+            for c in range(3):
+                Rn[r, c] = R[r, 0] * CH[i, 0, c] + R[r, 1] * CH[i, 1, c] + R[r, 2] * CH[i, 2, c]
+        if i < n:  # joint i turns about its z axis: R . Rz(theta) mixes the first two columns
+            th = q[i] * K[SC + i] + K[SH + i]
+            ct, st = math.cos(th), math.sin(th)
+            for r in range(3):
+                x, y = Rn[r, 0], Rn[r, 1]
+                Rn[r, 0] = ct * x + st * y
+                Rn[r, 1] = ct * y - st * x
+        R, Rn = Rn, R
     dp = math.sqrt((pW[0] - p[0]) ** 2 + (pW[1] - p[1]) ** 2 + (pW[2] - p[2]) ** 2)
     M = RW @ R.T
     vx, vy, vz = M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]
@@ -248,7 +256,13 @@ def singularity_measure(K: NDArray, th5: float, e_ang: float, pw: NDArray) -> fl
 
 @njit(cache=True)
 def solve_seeded(
-    K: NDArray, CH: NDArray, T: NDArray, tool: NDArray, seed: NDArray, tol_mm: float
+    K: NDArray,
+    CH: NDArray,
+    T: NDArray,
+    tool: NDArray,
+    seed: NDArray,
+    tol_mm: float,
+    sin_tol: float,
 ) -> tuple[int, NDArray, float]:
     """The configuration nearest to ``seed`` (axis deg) reaching TCP pose ``T`` with
     ``tool``: (status, q (6,), singularity measure). Branches are visited in the vectorised
@@ -256,6 +270,14 @@ def solve_seeded(
     already out of the limits or farther than the best is skipped (same answer, less work).
     """
     RW, pW, lever, pw, M6 = wrist_target(K, T, tool)
+    # A seed within CONTINUE_MAX_MOVE_DEG of the pose's continued branch, which is not near
+    # a singularity (measure >= sin_tol): that branch is the nearest (ik.NEAR_MAX_MOVE_DEG
+    # gives the argument), no search needed.
+    status, q, meas = continue_branch(
+        K, CH, RW, M6, lever, pW, pw, seed, CONTINUE_MAX_MOVE_DEG, tol_mm
+    )
+    if status == OK and meas >= sin_tol:
+        return OK, q, meas
     best_d = math.inf
     best_q = np.zeros(6)
     best_th5, best_e = 0.0, 0.0
@@ -405,7 +427,13 @@ def continue_branch(
 
 @njit(cache=True)
 def solve_seeded_batch(
-    K: NDArray, CH: NDArray, T: NDArray, tool: NDArray, seeds: NDArray, tol_mm: float
+    K: NDArray,
+    CH: NDArray,
+    T: NDArray,
+    tool: NDArray,
+    seeds: NDArray,
+    tol_mm: float,
+    sin_tol: float,
 ) -> tuple[NDArray, NDArray, NDArray]:
     """:func:`solve_seeded` for poses T (m, 4, 4) with seeds (m, 6): status (m,), q (m, 6),
     singularity measure (m,)."""
@@ -414,5 +442,5 @@ def solve_seeded_batch(
     q = np.empty((m, 6))
     meas = np.empty(m)
     for i in range(m):
-        status[i], q[i], meas[i] = solve_seeded(K, CH, T[i], tool, seeds[i], tol_mm)
+        status[i], q[i], meas[i] = solve_seeded(K, CH, T[i], tool, seeds[i], tol_mm, sin_tol)
     return status, q, meas

@@ -508,23 +508,24 @@ def _batch_route(
         abc = ref_abc[rows[sel]]  # the request's own rotation (see compensate_one)
     else:
         abc = poses.abc_from_matrix(command[:, :3, :3], ref_abc[rows[sel]])
-    for k, i in enumerate(sel):
-        j = rows[i]
-        if dist[k] > rt.threshold:
-            out[j] = _extrapolation(float(dist[k]), rt.threshold)
+    # one conversion to Python floats per array, not per pose
+    pose_rows = np.concatenate([command[:, :3, 3], abc], axis=1).tolist()
+    corr_rows, e_rows, q_rows = corr.tolist(), e[sel].tolist(), q[sel].tolist()
+    iter_rows, dist_rows, norm_rows = iters[sel].tolist(), dist.tolist(), norms.tolist()
+    for k, j in enumerate(rows[sel].tolist()):
+        if dist_rows[k] > rt.threshold:
+            out[j] = _extrapolation(dist_rows[k], rt.threshold)
             continue
-        if limit is not None and norms[k] > limit:
-            out[j] = _limit(float(norms[k]), limit)
+        if limit is not None and norm_rows[k] > limit:
+            out[j] = _limit(norm_rows[k], limit)
             continue
         res: dict[str, Any] = {
-            "pose": dict(
-                zip("xyzabc", (*command[k, :3, 3].tolist(), *abc[k].tolist()), strict=True)
-            ),
-            "correction": corr[k].tolist(),
-            "predicted_error": e[i].tolist(),
+            "pose": dict(zip("xyzabc", pose_rows[k], strict=True)),
+            "correction": corr_rows[k],
+            "predicted_error": e_rows[k],
             "model_id": prep.model_id,
-            "joints": q[i].tolist(),
-            "iterations": int(iters[i]),
+            "joints": q_rows[k],
+            "iterations": iter_rows[k],
         }
         if rt.tool_change_pose is not None:
             res["tool_change"] = dict(rt.tool_change_pose)
