@@ -7,15 +7,19 @@ queries are 400 other plan poses (desired frames), each answered by
 ``app.services.compensate.compensate_one`` with the region's seed joints as hint, as the fake
 tracker drills. Per-frame figures are the best of 3 passes over the 400 queries, CPU time of
 this process (``time.process_time``: robust to other load on this shared 2-core machine) and
-wall time; ``old`` is the same call on the pre-optimisation code when ``--baseline DIR``
-holds copies of the previous ``ik.py`` and ``compensate.py``.
+wall time, with BLAS on one thread (the hot path is single-threaded; spinning OpenBLAS
+workers would otherwise count as CPU time); ``old`` is the same call on the
+pre-optimisation code when ``--baseline DIR`` holds copies of the previous ``ik.py`` and
+``compensate.py`` (this run: those of commit f13eae3, with today's models and kernels).
 
 Batch: ``compensate_batch`` on 10 000 poses (the 2000 plan poses, each at 5 offsets of up
 to 2 mm), in process, and ``POST /compensate/batch`` over HTTP.
 
 HTTP: uvicorn (one worker, as ``robopcs serve``) on a free loopback port with a fresh SQLite
-database; the app is ``create_app()`` plus one trivial route ``POST /bench/noop`` (no auth,
-no database, returns ``{"ok": true}``) in the same process. One httpx client per thread,
+database; the app is ``create_app()`` plus one trivial route ``POST /bench/noop`` (async,
+matched before every other route, no auth, no database, returns ``{"ok": true}``: the target's
+baseline) and, as in the earlier runs, ``POST /bench/noop-sync`` (a plain ``def``, after every
+route) in the same process. One httpx client per thread,
 keep-alive, ``--threads`` threads, the same request count against /compensate (kriging on
 400 points, active model) and /bench/noop, alternated twice; throughput = requests / s.
 
@@ -41,6 +45,7 @@ from typing import Any
 
 import httpx
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -65,13 +70,22 @@ TARGETS = {
 
 
 def bench_app():  # type: ignore[no-untyped-def]
-    """uvicorn factory: the service plus a trivial endpoint in the same process."""
+    """uvicorn factory: the service plus a trivial endpoint in the same process, as cheap
+    as FastAPI makes one: ``async`` (no thread-pool hop), matched first (before the
+    service's routes), no auth, no database, ``{"ok": true}``."""
     from app.main import create_app
 
     app = create_app()
 
     @app.post("/bench/noop", include_in_schema=False)
-    def noop() -> dict[str, bool]:
+    async def noop() -> dict[str, bool]:
+        return {"ok": True}
+
+    app.router.routes.insert(0, app.router.routes.pop())
+
+    # the baseline of the earlier runs: a plain ``def`` (thread-pool hop) after every route
+    @app.post("/bench/noop-sync", include_in_schema=False)
+    def noop_sync() -> dict[str, bool]:
         return {"ok": True}
 
     return app
@@ -122,11 +136,14 @@ def _per_frame(mod: Any, prep: Any, queries: list[list[float]], hint: list[float
     for pose in queries[:20]:
         mod.compensate_one(prep, pose, joints_hint=hint)
     cpu, wall = [], []
-    for _ in range(3):
-        t, w = time.process_time(), time.perf_counter()
-        outs = [mod.compensate_one(prep, pose, joints_hint=hint) for pose in queries]
-        cpu.append((time.process_time() - t) / len(queries))
-        wall.append((time.perf_counter() - w) / len(queries))
+    # One BLAS thread: the hot path is single-threaded, and OpenBLAS workers left spinning
+    # by a preceding fit would count as this process's CPU time.
+    with threadpool_limits(1):
+        for _ in range(3):
+            t, w = time.process_time(), time.perf_counter()
+            outs = [mod.compensate_one(prep, pose, joints_hint=hint) for pose in queries]
+            cpu.append((time.process_time() - t) / len(queries))
+            wall.append((time.perf_counter() - w) / len(queries))
     return {
         "cpu_us": round(min(cpu) * 1e6, 1),
         "wall_us": round(min(wall) * 1e6, 1),
@@ -206,8 +223,9 @@ def batch(d: dict[str, Any]) -> tuple[dict[str, Any], list[list[float]]]:
         model, _ = _fit(kind, d, 1000)
         prep = _prepared(service, model, d)
         service.compensate_batch(prep, P[:100])
-        t, w = time.process_time(), time.perf_counter()
-        res = service.compensate_batch(prep, P)
+        with threadpool_limits(1):  # as in _per_frame
+            t, w = time.process_time(), time.perf_counter()
+            res = service.compensate_batch(prep, P)
         out[kind] = {
             "n_train": 1000,
             "cpu_s": round(time.process_time() - t, 3),
@@ -273,13 +291,17 @@ def over_http(d: dict[str, Any], batch_poses: list[list[float]], n: int, threads
         path = f"/api/v1/robots/{client.robot_id}/compensate"
         _hammer(url, path, body, key, 200, threads)  # warm up (model load, key cache)
         _hammer(url, "/bench/noop", None, key, 200, threads)
-        comp, noop = [], []
+        _hammer(url, "/bench/noop-sync", None, key, 200, threads)
+        comp, noop, noop_sync = [], [], []
         for _ in range(2):
             comp.append(_hammer(url, path, body, key, n, threads))
             noop.append(_hammer(url, "/bench/noop", None, key, n, threads))
+            noop_sync.append(_hammer(url, "/bench/noop-sync", None, key, n, threads))
         out["compensate_rps"] = round(float(np.mean(comp)), 1)
         out["noop_rps"] = round(float(np.mean(noop)), 1)
         out["ratio"] = round(out["compensate_rps"] / out["noop_rps"], 3)
+        out["noop_sync_rps"] = round(float(np.mean(noop_sync)), 1)
+        out["ratio_vs_sync"] = round(out["compensate_rps"] / out["noop_sync_rps"], 3)
         with httpx.Client(base_url=url, headers={"X-API-Key": key}, timeout=300.0) as c:
             body_b = {"poses": [dict(zip("xyzabc", p, strict=True)) for p in batch_poses]}
             t = time.perf_counter()
@@ -338,9 +360,11 @@ def markdown(res: dict[str, Any]) -> str:
             "",
             "| endpoint | requests/s |",
             "|---|---|",
-            f"| POST /bench/noop (trivial, same process) | {h['noop_rps']} |",
+            f"| POST /bench/noop (trivial: async, matched first) | {h['noop_rps']} |",
+            f"| POST /bench/noop-sync (trivial: def, after every route) | {h['noop_sync_rps']} |",
             f"| POST /robots/{{id}}/compensate (kriging, 400 points) | {h['compensate_rps']} |",
-            f"| ratio | {h['ratio']} |",
+            f"| ratio to the async noop (the target) | {h['ratio']} |",
+            f"| ratio to the sync noop | {h['ratio_vs_sync']} |",
             f"| POST /compensate/batch, {b['n']} poses | {h['batch_10k_http_s']} s |",
         ]
     k = next(r for r in res["in_process"]["rows"] if r["kind"] == "kriging" and r["n_train"] == 400)

@@ -140,6 +140,8 @@ def fixed_point_kriging(
     K: NDArray[np.float64],
     CH: NDArray[np.float64],
     F: NDArray[np.float64],
+    T: NDArray[np.float64],
+    tool: NDArray[np.float64],
     p: NDArray[np.float64],
     q0: NDArray[np.float64],
     X_train: NDArray[np.float64],
@@ -155,8 +157,9 @@ def fixed_point_kriging(
 ) -> tuple[int, NDArray, NDArray, NDArray, int, float, float]:
     """The /compensate fixed point ``c + e(q(c)) = p`` for a joint-space kriging model, in
     one compiled call: the loop of ``app.services.compensate.compensate_one`` (same
-    iterates, same stopping rule) with each IK step by ``ik_kernels.continue_fixed`` from
-    the previous joints (orientation constants ``F``, start ``q0`` = IK of ``p``).
+    iterates, same stopping rule) with each IK step by ``ik_kernels.solve_near_fixed`` from
+    the previous joints (T's orientation, its constants ``F``, ``tool``; start ``q0`` = IK
+    of ``p``).
 
     Returns (status, c (3,) the command, q (6,) its joints, e (3,) the last predicted error,
     iterations, last step (mm), distance of q to the nearest training sample (deg)).
@@ -171,7 +174,9 @@ def fixed_point_kriging(
     while it < max_iter:
         it += 1
         if it > 1:
-            status, q, meas = ik_kernels.continue_fixed(K, CH, F, c, q, max_move_deg, refine_tol_mm)
+            status, q, meas = ik_kernels.solve_near_fixed(
+                K, CH, F, T, tool, c, q, max_move_deg, refine_tol_mm, sin_tol
+            )
             if status != ik_kernels.OK or meas < sin_tol:
                 return FP_UNCERTAIN, c, q, e, it, step, math.inf
         _kriging_row(X_train, q, kinds, inv_len, a_rho, a_mu, h, e)
@@ -186,7 +191,9 @@ def fixed_point_kriging(
             break
     if not converged:
         return FP_NOT_CONVERGED, c, q, e, it, step, math.inf
-    status, q, meas = ik_kernels.continue_fixed(K, CH, F, c, q, max_move_deg, refine_tol_mm)
+    status, q, meas = ik_kernels.solve_near_fixed(
+        K, CH, F, T, tool, c, q, max_move_deg, refine_tol_mm, sin_tol
+    )
     if status != ik_kernels.OK or meas < sin_tol:
         return FP_UNCERTAIN, c, q, e, it, step, math.inf
     return FP_OK, c, q, e, it, step, nearest_distance(X_train, q.reshape(1, -1))[0]

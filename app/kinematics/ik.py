@@ -800,24 +800,33 @@ class FixedOrientationIK:
 
     @property
     def compiled(self) -> tuple[NDArray[np.float64], ...] | None:
-        """``(K, CH, F)`` for :func:`app.kinematics.ik_kernels.continue_fixed` (compiled
-        loops that re-solve this orientation themselves), or None off exact Pieper rows."""
-        return None if self._consts is None else (*self._consts, self._F)
+        """``(K, CH, F, T, tool)`` for :func:`app.kinematics.ik_kernels.solve_near_fixed`
+        (compiled loops that re-solve this orientation themselves), or None off exact Pieper
+        rows."""
+        if self._consts is None:
+            return None
+        return (*self._consts, self._F, self.T, _tool4(self.tool))
 
     def solve_near(self, position_mm: ArrayLike, seed_joints_deg: ArrayLike) -> NDArray[np.float64]:
         """Joints (6,) deg for this orientation at ``position_mm`` (3,), configuration
         nearest to ``seed_joints_deg``; raises :class:`IKError` like :func:`solve`."""
         if self._consts is not None:
             K, CH = self._consts
-            status, q, meas = kernels.continue_fixed(
+            status, q, meas = kernels.solve_near_fixed(
                 K,
                 CH,
                 self._F,
+                self.T,
+                _tool4(self.tool),
                 np.asarray(position_mm, dtype=float),
                 np.asarray(seed_joints_deg, dtype=float),
                 NEAR_MAX_MOVE_DEG,
                 REFINE_TOL_MM,
+                self._sin_tol,
             )
+            if status in (kernels.UNREACHABLE, kernels.JOINT_LIMITS):
+                code = "joint_limits" if status == kernels.JOINT_LIMITS else "unreachable"
+                raise IKError(code, _detail(code, self.tol_deg, math.nan))
             if status == kernels.OK:
                 if meas < self._sin_tol:
                     raise IKError(

@@ -426,6 +426,30 @@ def continue_branch(
 
 
 @njit(cache=True)
+def solve_near_fixed(
+    K: NDArray,
+    CH: NDArray,
+    F: NDArray,
+    T: NDArray,
+    tool: NDArray,
+    p: NDArray,
+    seed: NDArray,
+    max_move_deg: float,
+    tol_mm: float,
+    sin_tol: float,
+) -> tuple[int, NDArray, float]:
+    """Seeded IK of T's orientation (constants ``F``) at TCP position ``p``: the seed's
+    continued branch when it certainly is the seeded choice (:func:`continue_fixed`), else
+    :func:`solve_seeded` of that pose. (status, q, measure); FALLBACK: the general path."""
+    status, q, meas = continue_fixed(K, CH, F, p, seed, max_move_deg, tol_mm)
+    if status == OK:
+        return status, q, meas
+    Tp = T.copy()
+    Tp[0, 3], Tp[1, 3], Tp[2, 3] = p[0], p[1], p[2]
+    return solve_seeded(K, CH, Tp, tool, seed, tol_mm, sin_tol)
+
+
+@njit(cache=True)
 def solve_seeded_batch(
     K: NDArray,
     CH: NDArray,

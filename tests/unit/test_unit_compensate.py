@@ -23,10 +23,10 @@ KIN = KinematicModel(ROBOT)
 CENTRE = np.array([5.0, -70.0, 100.0, 10.0, 40.0, 20.0])
 
 
-def _errors(q: np.ndarray) -> np.ndarray:
-    """A smooth millimetre-size error field of the joints (mm)."""
+def _errors(q: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """A smooth millimetre-size error field of the joints (mm), times ``scale``."""
     r = np.radians(q)
-    return np.stack(
+    return scale * np.stack(
         [
             0.8 * np.sin(r[:, 0] + r[:, 1]) + 0.3 * np.cos(2 * r[:, 3]),
             0.6 * np.cos(r[:, 1] - r[:, 2]) + 0.2 * np.sin(r[:, 4]),
@@ -36,11 +36,11 @@ def _errors(q: np.ndarray) -> np.ndarray:
     )
 
 
-def _prepared(kind: str) -> service.Prepared:
+def _prepared(kind: str, scale: float = 1.0) -> service.Prepared:
     rng = np.random.default_rng(1)
     q = CENTRE + rng.uniform(-15.0, 15.0, (300, 6))
     xyz = fk_dh(ROBOT, q, T0)[:, :3, 3]
-    model = create_model(kind, {}).fit(q, xyz, _errors(q))
+    model = create_model(kind, {}).fit(q, xyz, _errors(q, scale))
     row = types.SimpleNamespace(id=1, correction_limit_mm=None)
     return service.Prepared(row, row, model, KIN, T0, [service._global_route(model, T0, T0)], False)
 
@@ -65,10 +65,13 @@ def test_every_answer_solves_the_fixed_point_and_its_joints_reach_the_command(ki
         np.testing.assert_allclose(out["correction"], c - np.array(pose[:3]), atol=1e-12)
 
 
-def test_compiled_loop_equals_the_general_loop():
+@pytest.mark.parametrize("scale", [1.0, 8.0])
+def test_compiled_loop_equals_the_general_loop(scale):
     """Joint-space kriging runs the fixed point in one compiled call; the general Python
-    loop (predict_one + solve_near per iteration) gives the same iterates."""
-    prep = _prepared("kriging")
+    loop (predict_one + solve_near per iteration) gives the same iterates, with corrections
+    of about a millimetre and of several (whose first IK step leaves the seed's branch
+    continuation and takes the seeded solve)."""
+    prep = _prepared("kriging", scale)
     rt = prep.routes[0]
     compiled = 0
     for pose in _queries():
