@@ -7,10 +7,11 @@ queries are 400 other plan poses (desired frames), each answered by
 ``app.services.compensate.compensate_one`` with the region's seed joints as hint, as the fake
 tracker drills. Per-frame figures are the best of 3 passes over the 400 queries, CPU time of
 this process (``time.process_time``: robust to other load on this shared 2-core machine) and
-wall time, with BLAS on one thread (the hot path is single-threaded; spinning OpenBLAS
-workers would otherwise count as CPU time); ``old`` is the same call on the
-pre-optimisation code when ``--baseline DIR`` holds copies of the previous ``ik.py`` and
-``compensate.py`` (this run: those of commit f13eae3, with today's models and kernels).
+wall time, with BLAS on one thread (OPENBLAS_NUM_THREADS=1 unless set: the hot path is
+single-threaded, and spinning OpenBLAS workers would count as CPU time); ``old`` is the
+same call on the pre-optimisation code when ``--baseline DIR`` holds copies of the previous
+``ik.py`` and ``compensate.py`` (the committed run: those of commit f13eae3, with today's
+models and kernels).
 
 Batch: ``compensate_batch`` on 10 000 poses (the 2000 plan poses, each at 5 offsets of up
 to 2 mm), in process, and ``POST /compensate/batch`` over HTTP.
@@ -42,6 +43,11 @@ import time
 import types
 from pathlib import Path
 from typing import Any
+
+# One BLAS thread for the whole bench (before numpy loads OpenBLAS): the hot path is
+# single-threaded, and OpenBLAS workers left spinning by a fit count as this process's CPU
+# time (threadpoolctl limits new work, not spinning threads). Fits are timed the same way.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import httpx
 import numpy as np
