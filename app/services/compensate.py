@@ -14,13 +14,17 @@ is that step times the model's contraction, smaller still) with the joints ``q(c
 
 Cost (the hot path; bench/latency.py measures it). The first IK of a pose is the full
 closed form (branch choice by ``joints_hint``, ``status``/``turn`` or home); every later one
-continues that configuration (:func:`app.kinematics.ik.solve_near`: one branch in plain
-floats, the same answer and refusals as a seeded :func:`~app.kinematics.ik.solve`). Pose
-conversions on the single path are plain-float code (tested against
-:mod:`app.kinematics.poses`), the Step 5 tool change and its pose are computed once per
-model, and a preparation (robot, model, routes) is kept per model cache, robot and model:
-robot rows and ready model artifacts never change, so a repeated request reads no database
-rows except the active-model id (re-read after ``ModelCache.active_ttl_s``).
+continues that configuration (:meth:`app.kinematics.ik.FixedOrientationIK.solve_near`, the
+same answer and refusals as a seeded :func:`~app.kinematics.ik.solve`), all compiled
+(:mod:`app.kinematics.ik_kernels`). Models whose input is the nominal xyz iterate without IK
+(the error depends on ``c`` alone); joint-space kriging runs the whole loop in one compiled
+call (:func:`app.compensation.kernels.fixed_point_kriging`, tested equal to the Python loop
+of :func:`_fixed_point`, which answers for every other model and whenever an IK step needs
+the general path). Pose conversions on the single path are plain-float code (tested
+against :mod:`app.kinematics.poses`), the Step 5 tool change and its pose are computed once
+per model, and a preparation (robot, model, routes) is kept per model cache, robot and
+model: robot rows and ready model artifacts never change, so a repeated request reads no
+database rows except the active-model id (re-read after ``ModelCache.active_ttl_s``).
 """
 
 from __future__ import annotations
