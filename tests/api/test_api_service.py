@@ -49,3 +49,36 @@ def test_openapi_declares_key_and_problems() -> None:
     op = doc["paths"]["/api/v1/robots"]["post"]
     assert "application/problem+json" in op["responses"]["422"]["content"]
     assert op["security"] == [{"APIKeyHeader": []}]
+
+
+def test_hot_routes_first_shadow_no_other_route(app) -> None:
+    """create_app matches the /compensate and 840D routers first (speed); that is only
+    harmless while no other route matches one of their paths (with the same method)."""
+    from starlette.routing import Match
+
+    from app.api.routes import (
+        analysis,
+        calibration,
+        campaigns,
+        compensation,
+        health,
+        imports,
+        keys,
+        kinematics,
+        models,
+        pcs,
+        robots,
+        ui,
+    )
+
+    rest = (health, keys, robots, kinematics, calibration, campaigns, imports, models)
+    others = [r for m in (*rest, analysis, ui) for r in m.router.routes]
+    others += [r for r in app.routes if getattr(r, "path", None)]  # the app's own (docs)
+    hot = [r for m in (compensation, pcs) for r in m.router.routes]
+    assert len(hot) >= 5 and len(others) >= 40
+    for route in hot:
+        path = re.sub(r"\{[^}]+\}", "1", route.path)
+        for method in route.methods:
+            scope = {"type": "http", "path": path, "method": method, "root_path": ""}
+            clash = [o.path for o in others if o.matches(scope)[0] == Match.FULL]
+            assert not clash, (method, path, clash)
