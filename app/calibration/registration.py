@@ -218,6 +218,33 @@ def _jacobian(
     return np.column_stack(blocks)
 
 
+def _polish_positions(
+    names: list[str],
+    base: NDArray[np.float64],
+    tool: NDArray[np.float64],
+    FR: NDArray[np.float64],
+    Fp: NDArray[np.float64],
+    meas: NDArray[np.float64],
+    steps: int = 3,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gauss-Newton steps from the solver's optimum with the analytic Jacobian (exact for
+    positions) re-centred at each step. The solver's finite-difference Jacobian leaves the
+    optimum of a flat problem (condition ~1e3) some 1e-5 mm off, machine-dependently;
+    these steps take it to rounding."""
+    for _ in range(steps):
+        rp = (Fp + FR @ tool[:3, 3]) @ base[:3, :3].T + base[:3, 3] - meas
+        J = _jacobian(names, base, tool, FR, Fp, 1.0, False)
+        dx = dict(zip(names, np.linalg.lstsq(J, -rp.reshape(-1), rcond=None)[0], strict=True))
+        base, tool = base.copy(), tool.copy()
+        if BASE_NAMES[0] in dx:
+            d = np.array([dx[n] for n in BASE_NAMES[:3]])
+            base[:3, :3] = Rotation.from_rotvec(d).as_matrix() @ base[:3, :3]
+            base[:3, 3] += [dx[n] for n in BASE_NAMES[3:]]
+        if TOOL_T_NAMES[0] in dx:
+            tool[:3, 3] += [dx[n] for n in TOOL_T_NAMES]
+    return base, tool
+
+
 def register_campaign(
     robot: RobotKinematics,
     joints_deg: ArrayLike,
@@ -325,7 +352,11 @@ def register_campaign(
         return base, tool
 
     def residuals(x: NDArray[np.float64], w: float) -> tuple[NDArray, NDArray | None]:
-        base, tool = frames(x)
+        return frame_residuals(*frames(x), w)
+
+    def frame_residuals(
+        base: NDArray[np.float64], tool: NDArray[np.float64], w: float
+    ) -> tuple[NDArray, NDArray | None]:
         p = (Fp + FR @ tool[:3, 3]) @ base[:3, :3].T + base[:3, 3]
         rp = p - meas
         if R_meas is None:
@@ -371,6 +402,8 @@ def register_campaign(
             raise CalibrationError("not_converged", f"least squares stopped: {sol.message}")
 
     base, tool = frames(scale * sol.x)
+    if R_meas is None:
+        base, tool = _polish_positions(names, base, tool, FR, Fp, meas)
     J = _jacobian(names, base, tool, FR, Fp, w, R_meas is not None) * scale
     norms = np.linalg.norm(J, axis=0)
     if np.any(norms == 0):
@@ -392,7 +425,7 @@ def register_campaign(
     to_iface = np.array([np.degrees(1.0) if n in _ANGLE else 1.0 for n in names])
     std = {n: float(np.sqrt(cov_z[i, i]) * scale[i] * to_iface[i]) for i, n in enumerate(names)}
 
-    rp, ro = residuals(scale * sol.x, 1.0)
+    rp, ro = frame_residuals(base, tool, 1.0)
     res = np.linalg.norm(rp, axis=1)
     ori_res = None if ro is None else np.degrees(np.linalg.norm(ro, axis=1))
     errors = campaign_errors(robot, base, tool, q, meas, measured_world_abc_deg)

@@ -170,6 +170,10 @@ def test_real_series_a_rows_match_an_independent_fit() -> None:
     # Start: the base rotation ~180 deg about z the tracker set-up implies, tool as the file.
     x0 = np.r_[180.0, 0.0, 0.0, meas.mean(0) + F[:, :3, 3].mean(0), TOOL0[:3, 3]]
     ref = least_squares(fun, x0, xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    # The fit is flat (condition ~1e3): with its 2-point Jacobian the reference stops up to
+    # ~1e-5 mm short of the optimum, depending on the machine; polish it from there with a
+    # central-difference Jacobian (still scipy's solver, still this parametrisation).
+    ref = least_squares(fun, ref.x, jac="3-point", method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
     r_ref = np.linalg.norm(ref.fun.reshape(-1, 3), axis=1)
     assert reg.residual_mm["rms"] == pytest.approx(float(np.sqrt(np.mean(r_ref**2))), rel=1e-9)
     T_ref = pose_to_matrix(np.r_[ref.x[3:6], ref.x[:3]])
