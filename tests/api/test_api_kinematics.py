@@ -24,6 +24,21 @@ def test_fk_matches_an_independent_dh_product(client) -> None:
     assert np.abs(got - [reference_tcp(list(j), tool) for j in q[:3]]).max() < 1e-9
 
 
+def test_fk_overflow_is_a_422_naming_the_tool(client, counts) -> None:
+    """A finite but absurd tool translation makes FK overflow: 422 on the tool, no 500
+    (found by the schemathesis run), nothing stored."""
+    robot = make_robot(client)
+    before = counts()
+    huge = {"x": 1.7e308, "y": 1.7e308, "z": 1.7e308, "a": 0.0, "b": 0.0, "c": 0.0}
+    r = client.post(
+        f"/api/v1/robots/{robot['id']}/fk",
+        json={"joints": [[10.0, -80.0, 100.0, 30.0, 40.0, 50.0]], "tool": huge},
+    )
+    body = assert_problem(r, 422, "overflows", "tool")
+    assert body["errors"][0]["loc"] == ["body", "tool"]
+    assert counts() == before
+
+
 def test_ik_round_trip_and_refusals(client, counts) -> None:
     robot = make_robot(client)
     url = f"/api/v1/robots/{robot['id']}"

@@ -6,6 +6,7 @@ import numpy as np
 from fastapi import APIRouter
 
 from app.api.deps import HmiDep, PathId, SessionDep
+from app.errors import ProblemError
 from app.schemas.kinematics import FKOut, FKRequest, IKOut, IKRequest
 from app.services import kinematics as service
 from app.services.robots import get_robot
@@ -19,6 +20,16 @@ def fk(robot_id: PathId, body: FKRequest, db: SessionDep, _: HmiDep) -> FKOut:
     out = service.forward(
         robot, np.asarray(body.joints, dtype=float), body.tool.as_list() if body.tool else None
     )
+    bad = np.flatnonzero(~np.all(np.isfinite(out), axis=1))
+    if bad.size:
+        # Joints enter through sines and cosines: only a huge tool translation overflows.
+        loc = ["body", "tool"] if body.tool else ["body", "joints", int(bad[0])]
+        raise ProblemError(
+            422,
+            f"forward kinematics of pose {int(bad[0])} overflows (non-finite result): "
+            "the tool translation or the joints are out of any physical range",
+            errors=[{"loc": loc, "msg": "too large: the result is not finite"}],
+        )
     return FKOut(poses=[dict(zip("xyzabc", p, strict=True)) for p in out.tolist()])
 
 
