@@ -29,10 +29,12 @@ database rows except the active-model id (re-read after ``ModelCache.active_ttl_
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import threading
 import weakref
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
@@ -569,11 +571,26 @@ def compensate_batch(
         groups = [(k, np.flatnonzero(idx == k)) for k in range(len(prep.routes))]
     else:
         groups = [(0, np.arange(m))]
-    for k, rows in groups:
-        if rows.size:
-            _batch_route(prep, prep.routes[k], TD, P[:, :3], rows, P[:, 3:], out)
+    with _gc_paused():
+        for k, rows in groups:
+            if rows.size:
+                _batch_route(prep, prep.routes[k], TD, P[:, :3], rows, P[:, 3:], out)
     assert all(o is not None for o in out)
     return out  # type: ignore[return-value]
+
+
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """The cyclic garbage collector off while a batch builds its answers: ~10 containers per
+    pose, all kept, trigger collections that find nothing to free and scan the whole heap
+    (measured ~0.1 s of a 10k batch). It is restored as it was; reference counting goes on."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 _WARM_LOCK = threading.Lock()
