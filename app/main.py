@@ -48,6 +48,12 @@ intrinsic Z-Y'-X''. Every `/api/v1` route needs an `X-API-Key` header. Errors ar
 """
 
 
+HOT_ROUTERS = (compensation, pcs)
+"""Matched first (see create_app): what a controller calls in a loop."""
+ROUTERS = (*HOT_ROUTERS, health, keys, robots, kinematics, calibration, campaigns, imports,
+           models, analysis, ui)  # fmt: skip
+
+
 def _warm_up(state: Any) -> None:
     from app.services.compensate import warm_up_kernels
 
@@ -100,8 +106,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # controller calls in a loop (/compensate, the 840D exchange) come first. No other
     # router's route matches their paths, so the order changes only the time spent (and the
     # order of the OpenAPI document).
-    for module in (compensation, pcs, health, keys, robots, kinematics, calibration, campaigns,
-                   imports, models, analysis, ui):  # fmt: skip
+    for module in ROUTERS:
         app.include_router(module.router)
 
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)

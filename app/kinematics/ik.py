@@ -792,7 +792,7 @@ class FixedOrientationIK:
             raise ValueError("FixedOrientationIK takes one 4x4 pose")
         self.tool = None if tool is None else np.asarray(tool, dtype=float)
         self.tol_deg = singularity_tol_deg
-        self._sin_tol = math.sin(math.radians(singularity_tol_deg))
+        self.sin_tol = math.sin(math.radians(singularity_tol_deg))
         self._consts = _kernel_consts(model)
         if self._consts is None:
             return
@@ -822,13 +822,13 @@ class FixedOrientationIK:
                 np.asarray(seed_joints_deg, dtype=float),
                 NEAR_MAX_MOVE_DEG,
                 REFINE_TOL_MM,
-                self._sin_tol,
+                self.sin_tol,
             )
             if status in (kernels.UNREACHABLE, kernels.JOINT_LIMITS):
                 code = "joint_limits" if status == kernels.JOINT_LIMITS else "unreachable"
                 raise IKError(code, _detail(code, self.tol_deg, math.nan))
             if status == kernels.OK:
-                if meas < self._sin_tol:
+                if meas < self.sin_tol:
                     raise IKError(
                         "near_singularity", _detail("near_singularity", self.tol_deg, meas)
                     )

@@ -336,9 +336,8 @@ def _fixed_point_compiled(
     consts = ik.compiled
     if predictor is None or consts is None:
         return None
-    sin_tol = math.sin(math.radians(ik.tol_deg))
     status, c, q, e, iterations, step, dist = comp_kernels.fixed_point_kriging(
-        *consts, p, q, *predictor, TOL_MM, MAX_ITER, NEAR_MAX_MOVE_DEG, REFINE_TOL_MM, sin_tol
+        *consts, p, q, *predictor, TOL_MM, MAX_ITER, NEAR_MAX_MOVE_DEG, REFINE_TOL_MM, ik.sin_tol
     )
     if status == comp_kernels.FP_NOT_CONVERGED:
         raise _not_converged(step)

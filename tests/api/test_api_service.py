@@ -56,25 +56,11 @@ def test_hot_routes_first_shadow_no_other_route(app) -> None:
     harmless while no other route matches one of their paths (with the same method)."""
     from starlette.routing import Match
 
-    from app.api.routes import (
-        analysis,
-        calibration,
-        campaigns,
-        compensation,
-        health,
-        imports,
-        keys,
-        kinematics,
-        models,
-        pcs,
-        robots,
-        ui,
-    )
+    from app.main import HOT_ROUTERS, ROUTERS
 
-    rest = (health, keys, robots, kinematics, calibration, campaigns, imports, models)
-    others = [r for m in (*rest, analysis, ui) for r in m.router.routes]
+    others = [r for m in ROUTERS if m not in HOT_ROUTERS for r in m.router.routes]
     others += [r for r in app.routes if getattr(r, "path", None)]  # the app's own (docs)
-    hot = [r for m in (compensation, pcs) for r in m.router.routes]
+    hot = [r for m in HOT_ROUTERS for r in m.router.routes]
     assert len(hot) >= 5 and len(others) >= 40
     for route in hot:
         path = re.sub(r"\{[^}]+\}", "1", route.path)
