@@ -223,7 +223,7 @@ class ErrorModel(ABC):
         self.training_max_error_mm = math.nan
         self.input_space = None
         self.n_train = 0
-        self._X_train: NDArray[np.float64] = np.empty((0, 0))
+        self._set_train_inputs(np.empty((0, 0)))
         self._xyz_mean = np.zeros(3)
         self._xyz_scale = np.ones(3)
         self._tree: cKDTree | None = None
@@ -319,7 +319,7 @@ class ErrorModel(ABC):
         scale = p.std(axis=0)
         self._xyz_scale = np.where(scale > 0, scale, 1.0)
         X = self._to_inputs(q, p)
-        self._X_train = np.ascontiguousarray(X)
+        self._set_train_inputs(X)
         self._tree = None
         self.n_train = len(X)
         spacing = nearest_neighbour_spacing(X)
@@ -394,7 +394,12 @@ class ErrorModel(ABC):
     ) -> float:
         """:meth:`extrapolation_distance` of one configuration (float arrays (6,), (3,))."""
         x = self._one_input(joints_deg, nominal_xyz_mm)
-        return float(kernels.nearest_distance(self._X_train, x)[0])
+        return float(kernels.nearest_distance(self._XT_train, x)[0])
+
+    def _set_train_inputs(self, X: NDArray[np.float64]) -> None:
+        """The training inputs (n, d), kept also as columns (d, n) for the compiled loops."""
+        self._X_train = np.ascontiguousarray(X, dtype=float)
+        self._XT_train = np.ascontiguousarray(self._X_train.T)
 
     def _one_input(
         self, joints_deg: NDArray[np.float64], nominal_xyz_mm: NDArray[np.float64]
@@ -409,7 +414,7 @@ class ErrorModel(ABC):
         """Distance (m,) from each query to its nearest training sample, in input-space units."""
         X = self._to_inputs(joints_deg, nominal_xyz_mm)
         if len(X) <= _BRUTE_FORCE_MAX_QUERIES:
-            return kernels.nearest_distance(self._X_train, np.ascontiguousarray(X))
+            return kernels.nearest_distance(self._XT_train, np.ascontiguousarray(X))
         if self._tree is None:
             self._tree = cKDTree(self._X_train)
         d, _ = self._tree.query(X, k=1)
@@ -491,7 +496,7 @@ class ErrorModel(ABC):
         model.input_space = meta["input_space"]
         model.n_train = int(meta["n_train"])
         model.diagnostics = meta["diagnostics"]
-        model._X_train = arrays.pop("X_train")
+        model._set_train_inputs(arrays.pop("X_train"))
         model._xyz_mean = arrays.pop("xyz_mean")
         model._xyz_scale = arrays.pop("xyz_scale")
         threshold, max_err = arrays.pop("scalars")

@@ -23,9 +23,66 @@ KIND_CODES = {"spherical": 0, "exponential": 1, "gaussian": 2}
 """Variogram kinds as the kernels number them (``app.compensation.variogram.correlation``)."""
 
 
-@njit(cache=True)
+_FAST = {"reassoc", "contract"}
+"""numba fastmath flags of the sample loops: reassociation lets LLVM vectorize the sums over
+samples (the order of a float sum changes at the last-bit level), contraction allows FMA. No
+flag that assumes finite values: a NaN must stay a NaN."""
+
+EXP_CUTOFF = -50.0
+"""Below this argument :func:`exp_nonpositive` returns 0 (exp(-50) = 1.9e-22: a correlation
+that small moves a kriging sum by less than its rounding)."""
+
+
+@njit(cache=True, fastmath=_FAST, inline="always")
+def exp_nonpositive(v: float) -> float:
+    """exp(v) for v <= 0, to ~2e-14 relative, 0 below :data:`EXP_CUTOFF`, NaN for NaN.
+
+    numba's math.exp is a libm call, which keeps a loop scalar (no SVML here). This form is
+    branch-free arithmetic that LLVM vectorizes: exp(v) = exp(v / 128) ** 128, the inner
+    exp by its Taylor polynomial to degree 13 on [-0.39, 0] (truncation < 3e-17), then seven
+    squarings (which multiply the relative error by 128). Tested against numpy.exp.
+    """
+    under = v <= EXP_CUTOFF  # False for NaN, which then propagates as with math.exp
+    x = (EXP_CUTOFF if under else v) * (1.0 / 128.0)
+    p = 1.0 / 6227020800.0
+    p = p * x + 1.0 / 479001600.0
+    p = p * x + 1.0 / 39916800.0
+    p = p * x + 1.0 / 3628800.0
+    p = p * x + 1.0 / 362880.0
+    p = p * x + 1.0 / 40320.0
+    p = p * x + 1.0 / 5040.0
+    p = p * x + 1.0 / 720.0
+    p = p * x + 1.0 / 120.0
+    p = p * x + 1.0 / 24.0
+    p = p * x + 1.0 / 6.0
+    p = p * x + 0.5
+    p = p * x + 1.0
+    p = p * x + 1.0
+    for _ in range(7):
+        p = p * p
+    return 0.0 if under else p
+
+
+@njit(cache=True, fastmath=_FAST)
+def _sample_distances(
+    XT_train: NDArray[np.float64], x: NDArray[np.float64], h: NDArray[np.float64]
+) -> None:
+    """h[i] = ||XT_train[:, i] - x||; samples are columns so the loop runs along memory."""
+    d, n = XT_train.shape
+    for i in range(n):
+        h[i] = 0.0
+    for j in range(d):
+        xj = x[j]
+        for i in range(n):
+            diff = XT_train[j, i] - xj
+            h[i] += diff * diff
+    for i in range(n):
+        h[i] = math.sqrt(h[i])
+
+
+@njit(cache=True, fastmath=_FAST)
 def _kriging_row(
-    X_train: NDArray[np.float64],
+    XT_train: NDArray[np.float64],
     x: NDArray[np.float64],
     kinds: NDArray[np.int64],
     inv_len: NDArray[np.float64],
@@ -35,13 +92,8 @@ def _kriging_row(
     out: NDArray[np.float64],
 ) -> None:
     """One query x (d,) into out (k,); h (n,) is scratch for the sample distances."""
-    n, d = X_train.shape
-    for i in range(n):
-        h2 = 0.0
-        for j in range(d):
-            diff = X_train[i, j] - x[j]
-            h2 += diff * diff
-        h[i] = math.sqrt(h2)
+    n = XT_train.shape[1]
+    _sample_distances(XT_train, x, h)
     # one loop per axis with its kind fixed: branch-free inner loops
     for a in range(a_mu.shape[0]):
         s, w, acc = inv_len[a], a_rho[a], 0.0
@@ -51,47 +103,51 @@ def _kriging_row(
                 acc += (1.0 - tc * (1.5 - 0.5 * tc * tc)) * w[i]
         elif kinds[a] == 1:
             for i in range(n):
-                acc += math.exp(-h[i] * s) * w[i]
+                acc += exp_nonpositive(-h[i] * s) * w[i]
         else:
             for i in range(n):
                 t = h[i] * s
-                acc += math.exp(-(t * t)) * w[i]
+                acc += exp_nonpositive(-(t * t)) * w[i]
         out[a] = acc + a_mu[a]
 
 
 @njit(cache=True)
 def kriging_predict(
-    X_train: NDArray[np.float64],
+    XT_train: NDArray[np.float64],
     X: NDArray[np.float64],
     kinds: NDArray[np.int64],
     inv_len: NDArray[np.float64],
     a_rho: NDArray[np.float64],
     a_mu: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    """Dual-form ordinary kriging (m, k) at queries X (m, d): per axis a,
-    ``a_mu[a] + sum_i rho_a(||X - X_train[i]|| * inv_len[a]) * a_rho[a, i]``."""
+    """Dual-form ordinary kriging (m, k) at queries X (m, d) from the samples as columns of
+    XT_train (d, n): per axis a, ``a_mu[a] + sum_i rho_a(||X - XT_train[:, i]|| * inv_len[a])
+    * a_rho[a, i]``."""
     out = np.empty((X.shape[0], a_mu.shape[0]))
-    h = np.empty(X_train.shape[0])
+    h = np.empty(XT_train.shape[1])
     for r in range(X.shape[0]):
-        _kriging_row(X_train, X[r], kinds, inv_len, a_rho, a_mu, h, out[r])
+        _kriging_row(XT_train, X[r], kinds, inv_len, a_rho, a_mu, h, out[r])
     return out
 
 
+@njit(cache=True, fastmath=_FAST)
+def _nearest(
+    XT_train: NDArray[np.float64], x: NDArray[np.float64], h: NDArray[np.float64]
+) -> float:
+    _sample_distances(XT_train, x, h)
+    best = math.inf
+    for i in range(h.shape[0]):
+        best = min(best, h[i])
+    return best
+
+
 @njit(cache=True)
-def nearest_distance(X_train: NDArray[np.float64], X: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Distance (m,) from each query X (m, d) to its nearest row of X_train (n, d)."""
-    m, d = X.shape
-    out = np.empty(m)
-    for r in range(m):
-        best = math.inf
-        for i in range(X_train.shape[0]):
-            h2 = 0.0
-            for j in range(d):
-                diff = X_train[i, j] - X[r, j]
-                h2 += diff * diff
-            if h2 < best:
-                best = h2
-        out[r] = math.sqrt(best)
+def nearest_distance(XT_train: NDArray[np.float64], X: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance (m,) from each query X (m, d) to its nearest sample, a column of XT_train (d, n)."""
+    out = np.empty(X.shape[0])
+    h = np.empty(XT_train.shape[1])
+    for r in range(X.shape[0]):
+        out[r] = _nearest(XT_train, X[r], h)
     return out
 
 
@@ -144,7 +200,7 @@ def fixed_point_kriging(
     tool: NDArray[np.float64],
     p: NDArray[np.float64],
     q0: NDArray[np.float64],
-    X_train: NDArray[np.float64],
+    XT_train: NDArray[np.float64],
     kinds: NDArray[np.int64],
     inv_len: NDArray[np.float64],
     a_rho: NDArray[np.float64],
@@ -167,7 +223,7 @@ def fixed_point_kriging(
     c = p.copy()
     q = q0.copy()
     e = np.empty(3)
-    h = np.empty(X_train.shape[0])
+    h = np.empty(XT_train.shape[1])
     step = math.inf
     it = 0
     converged = False
@@ -179,7 +235,7 @@ def fixed_point_kriging(
             )
             if status != ik_kernels.OK or meas < sin_tol:
                 return FP_UNCERTAIN, c, q, e, it, step, math.inf
-        _kriging_row(X_train, q, kinds, inv_len, a_rho, a_mu, h, e)
+        _kriging_row(XT_train, q, kinds, inv_len, a_rho, a_mu, h, e)
         s2 = 0.0
         for j in range(3):
             cj = p[j] - e[j]
@@ -196,4 +252,4 @@ def fixed_point_kriging(
     )
     if status != ik_kernels.OK or meas < sin_tol:
         return FP_UNCERTAIN, c, q, e, it, step, math.inf
-    return FP_OK, c, q, e, it, step, nearest_distance(X_train, q.reshape(1, -1))[0]
+    return FP_OK, c, q, e, it, step, _nearest(XT_train, q, h)

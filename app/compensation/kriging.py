@@ -368,7 +368,7 @@ class KrigingModel(ErrorModel):
         # The compiled dual-form loop (app.compensation.kernels), one pass over the samples
         # per query: faster than cdist + correlation for one query and for 10k.
         return kernels.kriging_predict(
-            self._X_train,
+            self._XT_train,
             np.ascontiguousarray(X),
             self._kind_codes,
             self._inv_len,
@@ -377,10 +377,11 @@ class KrigingModel(ErrorModel):
         )
 
     def compiled_joint_predictor(self) -> tuple[NDArray[Any], ...] | None:
-        """``(X_train, kinds, inv_len, a_rho, a_mu)`` of the dual form for joint input."""
+        """``(XT_train, kinds, inv_len, a_rho, a_mu)`` of the dual form for joint input
+        (samples as columns of XT_train)."""
         if self.input_space != "joints":
             return None
-        return self._X_train, self._kind_codes, self._inv_len, self._a_rho, self._a_mu
+        return self._XT_train, self._kind_codes, self._inv_len, self._a_rho, self._a_mu
 
     # ------------------------------------------------------------------ state
 

@@ -627,9 +627,9 @@ def _warm_up() -> float:
     solve_batch(kin, T[None], tool)
     X = np.zeros((2, 6))
     comp_kernels.kriging_predict(
-        X, X, np.zeros(3, dtype=np.int64), np.ones(3), np.ones((3, 2)), np.zeros(3)
+        X.T.copy(), X, np.zeros(3, dtype=np.int64), np.ones(3), np.ones((3, 2)), np.zeros(3)
     )
-    comp_kernels.nearest_distance(X, X)
+    comp_kernels.nearest_distance(X.T.copy(), X)
     comp_kernels.elm_predict(X[:, :3], np.zeros(3), np.ones(3), np.ones((3, 2)), np.ones(2),
                              np.ones((2, 3)), 0)  # fmt: skip
     fk_kernels.tcp_positions(fk_kernels.dh_table(preset.kinematics), np.eye(4), tool, q[None])

@@ -30,9 +30,22 @@ def test_kriging_predict_equals_dual_form(kinds):
         axis=1,
     )
     codes = np.array([kernels.KIND_CODES[k] for k in kinds], dtype=np.int64)
-    got = kernels.kriging_predict(X_train, X, codes, inv_len, a_rho, a_mu)
+    got = kernels.kriging_predict(X_train.T.copy(), X, codes, inv_len, a_rho, a_mu)
     scale = np.abs(a_rho).sum()  # bound of the sum's magnitude: rounding is relative to it
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * scale)
+
+
+def test_exp_nonpositive_equals_numpy():
+    """Relative error within the bound the docstring derives (128 squarings of a Taylor
+    polynomial: ~128 x 1.1e-16), exact at 0, zero below the cut-off."""
+    v = np.r_[-np.geomspace(1e-12, -kernels.EXP_CUTOFF, 20001), -np.linspace(0.0, 50.0, 5001)]
+    v = v[v > kernels.EXP_CUTOFF]
+    got = np.array([kernels.exp_nonpositive(t) for t in v])
+    np.testing.assert_allclose(got, np.exp(v), rtol=3e-14, atol=0)
+    assert kernels.exp_nonpositive(0.0) == 1.0
+    assert kernels.exp_nonpositive(kernels.EXP_CUTOFF - 1e-9) == 0.0
+    assert kernels.exp_nonpositive(-1e300) == 0.0
+    assert np.isnan(kernels.exp_nonpositive(np.nan))
 
 
 def test_kernel_codes_cover_every_variogram_kind():
@@ -44,8 +57,9 @@ def test_nearest_distance_equals_kdtree():
     X_train = rng.normal(size=(500, 3))
     X = np.vstack([X_train[:3], rng.normal(scale=3.0, size=(50, 3))])
     want, _ = cKDTree(X_train).query(X, k=1)
-    np.testing.assert_allclose(kernels.nearest_distance(X_train, X), want, rtol=1e-14, atol=0)
-    assert np.all(kernels.nearest_distance(X_train, X_train[:3]) == 0.0)
+    XT = X_train.T.copy()
+    np.testing.assert_allclose(kernels.nearest_distance(XT, X), want, rtol=1e-14, atol=0)
+    assert np.all(kernels.nearest_distance(XT, X_train[:3]) == 0.0)
 
 
 @pytest.mark.parametrize("activation", ["sigmoid", "tanh"])
