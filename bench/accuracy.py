@@ -13,7 +13,10 @@ noise (a refused pose would shift the draws of the poses after it: the tables co
 li2023 (Li et al. 2023, Table 4): per region [min, max] and mean of the drill poses for
 uncompensated / global kriging (one kriging model on the four default-tool campaigns: the
 seed's "Method in Ref. [28]") / regional kriging with each region's own tool / regional
-kriging with the adjacent region's tool / hybrid (ours) on the default-tool campaigns.
+kriging with the adjacent region's tool, each twice: with the seed's kriging (variogram fitted
+to the empirical semivariogram, eq. 7: ``variogram_fit=wls``) and with the service's default
+(leave-one-out choice, ``loo``); then hybrid (ours) on the default-tool campaigns. The seed's
+targets (regional max <= 0.25 mm and <= 0.4 x global) are checked for both fits.
 Adjacent tools: the seed measured region 1 with region 2's tool and region 3 with region 4's;
 this bench also measures region 2 with region 1's tool and region 4 with region 3's (the
 region next to it on the same side of the part), so every region has an adjacent-tool row.
@@ -189,13 +192,40 @@ class ModelErrorLog:
 
 
 # -- li2023 ----------------------------------------------------------------------------------
-LI_ROWS = (
+WLS: dict[str, Any] = {"variogram_fit": "wls"}
+"""The seed's kriging: variogram fitted to the empirical semivariogram (eq. 5-7)."""
+LI_ROWS: tuple[tuple[str, str | None, tuple[str, str, dict[str, Any] | None] | None], ...] = (
     ("uncompensated", "uncompensated", None),
-    ("global kriging (Ref. [28])", "default", ("kriging", "default")),
-    ("regional, corresponding tool", "region", ("regional-kriging", "region")),
-    ("regional, adjacent tool", "adjacent", ("regional-kriging", "adjacent")),
-    ("hybrid (ours), default tool", None, ("hybrid", "default")),
+    ("global kriging (Ref. [28]), eq. 7 fit", "default", ("kriging", "default", WLS)),
+    (
+        "regional, corresponding tool, eq. 7 fit",
+        "region",
+        ("regional-kriging", "region", {"kriging": WLS}),
+    ),
+    (
+        "regional, adjacent tool, eq. 7 fit",
+        "adjacent",
+        ("regional-kriging", "adjacent", {"kriging": WLS}),
+    ),
+    ("global kriging, LOO variogram (ours)", None, ("kriging", "default", None)),
+    ("regional, corresponding tool, LOO (ours)", None, ("regional-kriging", "region", None)),
+    ("regional, adjacent tool, LOO (ours)", None, ("regional-kriging", "adjacent", None)),
+    ("hybrid (ours), default tool", None, ("hybrid", "default", None)),
 )
+"""(label, seed Table 4 row, (kind, campaign tool, params)). The seed's method is kriging with
+the semivariogram fit of eq. 7 (``wls``), the service's default is the leave-one-out choice
+(``loo``); both are drilled, and the targets are checked for each."""
+LI_TARGET_PAIRS = {
+    "seed method (eq. 7 fit)": (
+        "regional, corresponding tool, eq. 7 fit",
+        "global kriging (Ref. [28]), eq. 7 fit",
+    ),
+    "service default (LOO)": (
+        "regional, corresponding tool, LOO (ours)",
+        "global kriging, LOO variogram (ours)",
+    ),
+}
+"""Target checks: (regional row, global row) per variogram fit."""
 ADJACENT_EXTRA = (("region-2", "region-1"), ("region-4", "region-3"))
 """Adjacent-tool campaigns beyond the seed's: region 2 with region 1's tool, 4 with 3's."""
 
@@ -216,8 +246,8 @@ def run_li2023(url: str, key: str, model_error: bool = False) -> dict[str, Any]:
                 rep = client.drill(uncompensated=True)
                 model = None
             else:
-                kind, tool = how
-                rep = client.drill_with_models(kind, tool=tool, per_region=False)  # type: ignore[arg-type]
+                kind, tool, params = how
+                rep = client.drill_with_models(kind, tool=tool, per_region=False, params=params)  # type: ignore[arg-type]
                 model = _model_info(client, rep.regions[0].model_id)
             rows[label] = {
                 "seed_key": seed_key,
@@ -228,19 +258,21 @@ def run_li2023(url: str, key: str, model_error: bool = False) -> dict[str, Any]:
             if log is not None:
                 rows[label]["model_error"] = log.last
             print(f"  li2023 {label}: done ({time.perf_counter() - t0:.0f} s)", flush=True)
-    regional = rows["regional, corresponding tool"]["regions"]
-    glob = rows["global kriging (Ref. [28])"]["regions"]
     checks = {
-        name: {
-            "regional_max_mm": r["max_mm"],
-            "global_max_mm": glob[name]["max_mm"],
-            "ratio": _r(r["max_mm"] / glob[name]["max_mm"]),
-            "max_ok": r["max_mm"] <= TARGETS["li2023_regional_max_mm"],
-            "ratio_ok": r["max_mm"]
-            <= TARGETS["li2023_regional_over_global_max"] * glob[name]["max_mm"],
-            "refused": r["refused"],
+        fit: {
+            name: {
+                "regional_max_mm": r["max_mm"],
+                "global_max_mm": rows[glob_label]["regions"][name]["max_mm"],
+                "ratio": _r(r["max_mm"] / rows[glob_label]["regions"][name]["max_mm"]),
+                "max_ok": r["max_mm"] <= TARGETS["li2023_regional_max_mm"],
+                "ratio_ok": r["max_mm"]
+                <= TARGETS["li2023_regional_over_global_max"]
+                * rows[glob_label]["regions"][name]["max_mm"],
+                "refused": r["refused"],
+            }
+            for name, r in rows[reg_label]["regions"].items()
         }
-        for name, r in regional.items()
+        for fit, (reg_label, glob_label) in LI_TARGET_PAIRS.items()
     }
     hyb = rows["hybrid (ours), default tool"]["regions"]
     best = {
@@ -472,17 +504,20 @@ def markdown(res: dict[str, Any]) -> str:
             out.append(f"| {label} | " + " | ".join(cells) + " |")
         out += [
             "",
-            "Targets: regional max <= 0.25 mm and <= 0.4 x global kriging max, every region:",
+            "Targets: regional max <= 0.25 mm and <= 0.4 x global kriging max, every region, "
+            "with the seed's kriging (variogram fitted to the semivariogram, eq. 7) and with the "
+            "service's default (leave-one-out variogram choice):",
             "",
-            "| region | regional max | global max | ratio | <= 0.25 mm | <= 0.4x |",
-            "|---|---|---|---|---|---|",
+            "| variogram fit | region | regional max | global max | ratio | <= 0.25 mm | <= 0.4x |",
+            "|---|---|---|---|---|---|---|",
         ]
-        for name, t in li["targets"].items():
-            out.append(
-                f"| {name} | {_f(t['regional_max_mm'])} | {_f(t['global_max_mm'])} | "
-                f"{_f(t['ratio'], 2)} | {'yes' if t['max_ok'] else 'NO'} | "
-                f"{'yes' if t['ratio_ok'] else 'NO'} |"
-            )
+        for fit, checks in li["targets"].items():
+            for name, t in checks.items():
+                out.append(
+                    f"| {fit} | {name} | {_f(t['regional_max_mm'])} | "
+                    f"{_f(t['global_max_mm'])} | {_f(t['ratio'], 2)} | "
+                    f"{'yes' if t['max_ok'] else 'NO'} | {'yes' if t['ratio_ok'] else 'NO'} |"
+                )
         out.append(
             "\nLowest max per region: "
             + ", ".join(f"{k}: {v}" for k, v in li["best_max_by_region"].items())
