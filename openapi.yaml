@@ -5595,7 +5595,7 @@ components:
         kind:
           type: string
           title: Kind
-          description: 'idw | kriging | elm (regional-kriging, kinematic, hybrid: later)'
+          description: kriging | regional-kriging | elm | idw | kinematic | hybrid
         campaign_ids:
           items:
             type: integer
@@ -5608,7 +5608,8 @@ components:
           additionalProperties: true
           type: object
           title: Params
-          description: model parameters
+          description: parameters of the kind (its defaults for the rest; an unknown or invalid one is
+            a 422 naming it); the stored model lists them all
         correction_limit_mm:
           anyOf:
           - type: number

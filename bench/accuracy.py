@@ -15,7 +15,8 @@ uncompensated / global kriging (one kriging model on the four default-tool campa
 seed's "Method in Ref. [28]") / regional kriging with each region's own tool / regional
 kriging with the adjacent region's tool, each twice: with the seed's kriging (variogram fitted
 to the empirical semivariogram, eq. 7: ``variogram_fit=wls``) and with the service's default
-(leave-one-out choice, ``loo``); then hybrid (ours) on the default-tool campaigns. The seed's
+(leave-one-out choice, ``loo``); then hybrid (ours) on the default-tool campaigns, with one
+residual kriging (its default) and with one per region (``residual_per_region``). The seed's
 targets (regional max <= 0.25 mm and <= 0.4 x global) are checked for both fits.
 Adjacent tools: the seed measured region 1 with region 2's tool and region 3 with region 4's;
 this bench also measures region 2 with region 1's tool and region 4 with region 3's (the
@@ -211,6 +212,11 @@ LI_ROWS: tuple[tuple[str, str | None, tuple[str, str, dict[str, Any] | None] | N
     ("regional, corresponding tool, LOO (ours)", None, ("regional-kriging", "region", None)),
     ("regional, adjacent tool, LOO (ours)", None, ("regional-kriging", "adjacent", None)),
     ("hybrid (ours), default tool", None, ("hybrid", "default", None)),
+    (
+        "hybrid (ours), residual per region",
+        None,
+        ("hybrid", "default", {"residual_per_region": True}),
+    ),
 )
 """(label, seed Table 4 row, (kind, campaign tool, params)). The seed's method is kriging with
 the semivariogram fit of eq. 7 (``wls``), the service's default is the leave-one-out choice

@@ -24,6 +24,11 @@ ModelFitError otherwise), and pass ``kinematics=(robot, tool)`` to the cross-val
 functions. Such models store the nominal and identified kinematics in their artifact, so a
 model restored by ``from_bytes`` predicts without ``set_kinematics``. Other kinds ignore it.
 
+Region hook: kinds whose ``uses_sample_regions`` is True (``hybrid``) fit a sub-model per
+region when ``set_sample_regions(labels)`` gave each training sample's region before ``fit``
+(the trainer passes the campaigns' sampled regions); cross-validation takes the labels as
+``sample_regions``.
+
 Artifacts: ``to_bytes`` writes a numpy ``.npz`` (``allow_pickle=False`` on load) holding the
 float arrays and one JSON metadata blob (format name, version, kind, params, diagnostics);
 float64 arrays and JSON floats (shortest repr) round-trip exactly.
@@ -208,6 +213,8 @@ class ErrorModel(ABC):
     PARAMS: ClassVar[dict[str, Param]] = {}
     needs_kinematics: ClassVar[bool] = False
     """True when ``set_kinematics(robot, tool)`` must be called before ``fit``."""
+    uses_sample_regions: ClassVar[bool] = False
+    """True when the kind uses ``set_sample_regions(labels)`` (a sub-model per region)."""
 
     params: dict[str, Any]
     diagnostics: dict[str, Any]
@@ -229,6 +236,22 @@ class ErrorModel(ABC):
         self._tree: cKDTree | None = None
         self.kinematics: tuple[RobotKinematics, NDArray[np.float64]] | None = None
         """(nominal robot, campaign tool W_T_T 4x4 mm) from ``set_kinematics`` or the artifact."""
+        self.sample_regions: NDArray[np.int64] | None = None
+        """Region id (n,) of each training sample, from ``set_sample_regions``; None: none."""
+
+    def set_sample_regions(self, labels: ArrayLike | None) -> Self:
+        """The region each training sample of the next ``fit`` was measured in: integer ids
+        (n,), or None for samples that carry no region. Kinds with ``uses_sample_regions``
+        fit a sub-model per region; others ignore it. ``fit`` raises ModelFitError when the
+        length differs from the number of samples."""
+        if labels is None:
+            self.sample_regions = None
+            return self
+        a = np.asarray(labels)
+        if a.ndim != 1 or not np.issubdtype(a.dtype, np.integer):
+            raise ModelFitError(f"sample regions must be integer ids (n,), got {a.dtype} {a.shape}")
+        self.sample_regions = a.astype(np.int64)
+        return self
 
     def set_kinematics(self, robot: RobotKinematics, tool: ArrayLike) -> Self:
         """The controller's nominal robot and the campaign tool W_T_T (4x4, mm, {W} -> {T}).
@@ -306,6 +329,10 @@ class ErrorModel(ABC):
         if len(q) < self.min_samples():
             raise ModelFitError(
                 f"{self.kind} needs at least {self.min_samples()} training samples, got {len(q)}"
+            )
+        if self.sample_regions is not None and len(self.sample_regions) != len(q):
+            raise ModelFitError(
+                f"{len(self.sample_regions)} sample regions for {len(q)} training samples"
             )
 
         diagnostics: dict[str, Any] = {}

@@ -72,11 +72,13 @@ def cross_validate_model(
     k: int = 5,
     seed: int = 0,
     kinematics: tuple[RobotKinematics, ArrayLike] | None = None,
+    sample_regions: ArrayLike | None = None,
 ) -> CVResult:
     """k-fold CV of the models ``make_model()`` builds (a fresh unfitted one per fold).
 
     ``kinematics`` (nominal robot, tool W_T_T) is set on each fold's model whose kind
-    ``needs_kinematics`` (a model ``make_model`` already equipped keeps its own if None).
+    ``needs_kinematics`` (a model ``make_model`` already equipped keeps its own if None);
+    ``sample_regions`` (n,) region ids: each fold's model gets those of its training samples.
     """
     q = np.asarray(joints_deg, dtype=float)
     p = np.asarray(nominal_xyz_mm, dtype=float)
@@ -84,6 +86,9 @@ def cross_validate_model(
     n = len(e)
     if not len(q) == len(p) == n:
         raise ValueError("joints_deg, nominal_xyz_mm and errors_mm differ in length")
+    regions = None if sample_regions is None else np.asarray(sample_regions)
+    if regions is not None and len(regions) != n:
+        raise ValueError(f"{len(regions)} sample regions for {n} samples")
     pred = np.empty((n, 3))
     fold = np.empty(n, dtype=np.int64)
     for f, test in enumerate(kfold_indices(n, k, seed)):
@@ -91,6 +96,8 @@ def cross_validate_model(
         model = make_model()
         if kinematics is not None and type(model).needs_kinematics:
             model.set_kinematics(*kinematics)
+        if regions is not None:
+            model.set_sample_regions(regions[train])
         model = model.fit(q[train], p[train], e[train])
         pred[test] = model.predict(q[test], p[test])
         fold[test] = f
@@ -121,10 +128,12 @@ def cross_validate(
     k: int = 5,
     seed: int = 0,
     kinematics: tuple[RobotKinematics, ArrayLike] | None = None,
+    sample_regions: ArrayLike | None = None,
 ) -> CVResult:
     """k-fold CV of model ``kind`` with ``params`` (validated up front: ModelParamError).
 
-    ``kinematics=(robot, tool)`` is required by kinds that ``needs_kinematics``.
+    ``kinematics=(robot, tool)`` is required by kinds that ``needs_kinematics``;
+    ``sample_regions`` as in :func:`cross_validate_model`.
     """
     from app.compensation.registry import create_model
 
@@ -137,4 +146,5 @@ def cross_validate(
         k=k,
         seed=seed,
         kinematics=kinematics,
+        sample_regions=sample_regions,
     )

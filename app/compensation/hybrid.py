@@ -19,6 +19,19 @@ kinematic model alone leaves the non-geometric residual untouched. Far from the 
 samples the residual model reverts to its mean (kriging) or nearest values (IDW), so the
 hybrid degrades to the kinematic model plus a bounded residual term.
 
+Per region (``residual_per_region``, default false): when the training samples carry the
+regions their campaigns sampled (the trainer passes them: ``set_sample_regions``), step 2 fits
+one residual model per region, each with its own variogram and mean, as the seed's regional
+kriging does; a query takes the residual model of its nearest training sample's region (joint
+space). Step 1 stays one identification over every region: the geometry is the same robot's
+everywhere. One residual model serves all samples when there are no labels, a single region,
+or a region with fewer than MIN_REGION_SAMPLES samples (said in the diagnostics). Why off by
+default, measured on the li2023 bench (``python bench/accuracy.py --scenario li2023
+--model-error``, noise-free model error max per region, pooled -> per region): 0.018 -> 0.043,
+0.015 -> 0.025, 0.007 -> 0.012, 0.008 -> 0.014 mm. The regions lie apart in joint space, so
+the pooled residual kriging is already local; what pooling adds is a variogram chosen from
+400 samples instead of 100.
+
 How much of the residual is modelled is itself cross-validated: the residual kriging chooses
 its variogram by leave-one-out CV (KrigingModel's default), so a residual that is mostly
 tracker noise gets a nugget near the noise variance and a smooth predictor instead of an
@@ -51,13 +64,16 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from app.compensation import kernels
 from app.compensation.base import ErrorModel, ModelParamError, Param, choice_param
 from app.compensation.idw import IDWModel
-from app.compensation.kinematic import KINEMATIC_PARAMS, _NeedsKinematics
+from app.compensation.kinematic import KINEMATIC_PARAMS, _bool_param, _NeedsKinematics
 from app.compensation.kriging import KrigingModel
 
 RESIDUAL_MODELS: dict[str, type[ErrorModel]] = {"kriging": KrigingModel, "idw": IDWModel}
 _RESIDUAL_KEY = "residual_artifact"
+MIN_REGION_SAMPLES = 10
+"""Fewest samples a region needs for a residual model of its own."""
 
 
 def _residual_params(name: str, v: Any) -> dict[str, Any]:
@@ -72,6 +88,7 @@ class HybridErrorModel(_NeedsKinematics):
     """Kinematic identification + kriging (or IDW) of the residual errors."""
 
     kind: ClassVar[str] = "hybrid"
+    uses_sample_regions: ClassVar[bool] = True
     PARAMS: ClassVar[dict[str, Param]] = {
         **KINEMATIC_PARAMS,
         "residual_model": Param(
@@ -79,6 +96,11 @@ class HybridErrorModel(_NeedsKinematics):
         ),
         "residual_params": Param(
             {}, _residual_params, "parameters of the residual model (its own defaults otherwise)"
+        ),
+        "residual_per_region": Param(
+            False,
+            _bool_param,
+            "one residual model per region when the training samples carry regions",
         ),
     }
 
@@ -89,43 +111,137 @@ class HybridErrorModel(_NeedsKinematics):
             self.params["residual_params"] = cls(self.params["residual_params"]).params
         except ModelParamError as exc:
             raise ModelParamError(f"residual_params.{exc.field}", exc.reason) from None
-        self.residual: ErrorModel | None = None
+        self.residuals: list[ErrorModel] = []
+        """One residual model, or one per region (``residual_regions``)."""
+        self.residual_regions: list[int] | None = None
+        """Region id of each residual model; None: one model for every sample."""
+        self._sample_group = np.zeros(0, dtype=np.int64)
+        """Index into ``residuals`` of each training sample (the nearest one routes a query)."""
+
+    @property
+    def residual(self) -> ErrorModel:
+        """The residual model (the first region's when there is one per region)."""
+        return self.residuals[0]
 
     def min_samples(self) -> int:
         return max(super().min_samples(), 3)
+
+    def _groups(self, n: int) -> tuple[list[int] | None, NDArray[np.int64]]:
+        """(region ids, group index per sample) of the per-region residuals, or (None, zeros)
+        when there is one residual model: per region off, no labels, a single region, or a
+        region with fewer than MIN_REGION_SAMPLES samples (said in the diagnostics)."""
+        labels = self.sample_regions
+        one = (None, np.zeros(n, dtype=np.int64))
+        if not self.params["residual_per_region"] or labels is None:
+            return one
+        ids, group, counts = np.unique(labels, return_inverse=True, return_counts=True)
+        if len(ids) < 2:
+            return one
+        if counts.min() < MIN_REGION_SAMPLES:
+            small = [int(r) for r, c in zip(ids, counts, strict=True) if c < MIN_REGION_SAMPLES]
+            self.diagnostics["residual_per_region"] = (
+                f"one residual model for all regions: region(s) {small} have fewer than "
+                f"{MIN_REGION_SAMPLES} samples"
+            )
+            return one
+        return [int(r) for r in ids], group.astype(np.int64)
 
     def _fit_inputs(self, X: NDArray[np.float64], errors_mm: NDArray[np.float64]) -> None:
         self._identify(X, errors_mm)
         assert self.identified is not None and self._fit_xyz is not None
         residual = errors_mm - self.identified.error(X)
         cls = RESIDUAL_MODELS[self.params["residual_model"]]
-        self.residual = cls(self.params["residual_params"]).fit(X, self._fit_xyz, residual)
-        norms = np.linalg.norm(residual, axis=1)
-        self.diagnostics["residual"] = {
-            "kind": self.residual.kind,
-            "input": self.residual.input_space,
-            "training_residual_mm": {
-                "mean": float(norms.mean()),
-                "max": float(norms.max()),
-                "rms": float(np.sqrt(np.mean(norms**2))),
-            },
-            "diagnostics": self.residual.diagnostics,
-        }
+        self.residual_regions, self._sample_group = self._groups(len(X))
+        self.residuals = [
+            cls(self.params["residual_params"]).fit(X[idx], self._fit_xyz[idx], residual[idx])
+            for idx in self._group_indices()
+        ]
+        self.diagnostics["residual"] = self._residual_diagnostics(residual)
+
+    def _group_indices(self) -> list[NDArray[np.int64]]:
+        k = 1 if self.residual_regions is None else len(self.residual_regions)
+        return [np.flatnonzero(self._sample_group == g) for g in range(k)]
+
+    def _residual_diagnostics(self, residual: NDArray[np.float64]) -> dict[str, Any]:
+        def summary(model: ErrorModel, r: NDArray[np.float64]) -> dict[str, Any]:
+            norms = np.linalg.norm(r, axis=1)
+            return {
+                "kind": model.kind,
+                "input": model.input_space,
+                "training_residual_mm": {
+                    "mean": float(norms.mean()),
+                    "max": float(norms.max()),
+                    "rms": float(np.sqrt(np.mean(norms**2))),
+                },
+                "diagnostics": model.diagnostics,
+            }
+
+        out = summary(self.residual, residual)
+        if self.residual_regions is not None:
+            out["regions"] = {
+                str(rid): summary(m, residual[idx])
+                for rid, m, idx in zip(
+                    self.residual_regions, self.residuals, self._group_indices(), strict=True
+                )
+            }
+            # the top level summarises every sample; each region's model has its own entry
+            inputs = {m.input_space for m in self.residuals}
+            out.update(input=inputs.pop() if len(inputs) == 1 else "per region", diagnostics=None)
+        return out
 
     def _predict_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        assert self.identified is not None and self.residual is not None
-        kin = self.identified.error(X)
+        assert self.identified is not None and self.residuals
+        out = self.identified.error(X)
+        if len(self.residuals) == 1:
+            return out + self._residual_at(self.residuals[0], X)
+        # a query takes the residual model of its nearest training sample's region
+        group = self._sample_group[kernels.nearest_index(self._XT_train, np.ascontiguousarray(X))]
+        for g, model in enumerate(self.residuals):
+            rows = np.flatnonzero(group == g)
+            if len(rows):
+                out[rows] += self._residual_at(model, X[rows])
+        return out
+
+    def _residual_at(self, model: ErrorModel, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        assert self.identified is not None
         # Only the residual's own input space is read; xyz is the nominal FK it was trained on.
-        xyz = self.identified.nominal_xyz(X) if self.residual.input_space == "xyz" else None
-        return kin + self.residual.predict(X, xyz)
+        xyz = self.identified.nominal_xyz(X) if model.input_space == "xyz" else None
+        return model.predict(X, xyz)
 
     def _state(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
-        assert self.identified is not None and self.residual is not None
+        assert self.identified is not None and self.residuals
         arrays: dict[str, NDArray[Any]] = dict(self.identified.to_arrays())
-        arrays[_RESIDUAL_KEY] = np.frombuffer(self.residual.to_bytes(), dtype=np.uint8)
-        return arrays, {"residual_kind": self.residual.kind}
+        meta: dict[str, Any] = {
+            "residual_kind": self.residual.kind,
+            "residual_per_region": self.params["residual_per_region"],
+        }
+        if self.residual_regions is None:
+            arrays[_RESIDUAL_KEY] = _as_bytes_array(self.residual)
+        else:
+            for g, model in enumerate(self.residuals):
+                arrays[f"{_RESIDUAL_KEY}_{g}"] = _as_bytes_array(model)
+            arrays["residual_sample_group"] = self._sample_group
+            meta["residual_regions"] = self.residual_regions
+        return arrays, meta
 
     def _restore(self, arrays: Mapping[str, NDArray[Any]], meta: Mapping[str, Any]) -> None:
         self._restore_kinematics(arrays)
         cls = RESIDUAL_MODELS[meta["residual_kind"]]
-        self.residual = cls.from_bytes(arrays[_RESIDUAL_KEY].tobytes())
+        # Artifacts written before per-region residuals existed have one residual model; their
+        # stored params lack the key and would otherwise be filled with today's default.
+        self.params["residual_per_region"] = meta.get("residual_per_region", False)
+        regions = meta.get("residual_regions")
+        if regions is None:
+            self.residual_regions = None
+            self.residuals = [cls.from_bytes(arrays[_RESIDUAL_KEY].tobytes())]
+            self._sample_group = np.zeros(self.n_train, dtype=np.int64)
+            return
+        self.residual_regions = [int(r) for r in regions]
+        self.residuals = [
+            cls.from_bytes(arrays[f"{_RESIDUAL_KEY}_{g}"].tobytes()) for g in range(len(regions))
+        ]
+        self._sample_group = np.asarray(arrays["residual_sample_group"], dtype=np.int64)
+
+
+def _as_bytes_array(model: ErrorModel) -> NDArray[np.uint8]:
+    return np.frombuffer(model.to_bytes(), dtype=np.uint8)

@@ -151,6 +151,29 @@ def nearest_distance(XT_train: NDArray[np.float64], X: NDArray[np.float64]) -> N
     return out
 
 
+@njit(cache=True, fastmath=_FAST)
+def _argnearest(
+    XT_train: NDArray[np.float64], x: NDArray[np.float64], h: NDArray[np.float64]
+) -> int:
+    _sample_distances(XT_train, x, h)
+    best, arg = math.inf, 0
+    for i in range(h.shape[0]):
+        if h[i] < best:
+            best, arg = h[i], i
+    return arg
+
+
+@njit(cache=True)
+def nearest_index(XT_train: NDArray[np.float64], X: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Index (m,) of each query's nearest sample (a column of XT_train (d, n)); the first of
+    equally near samples."""
+    out = np.empty(X.shape[0], dtype=np.int64)
+    h = np.empty(XT_train.shape[1])
+    for r in range(X.shape[0]):
+        out[r] = _argnearest(XT_train, X[r], h)
+    return out
+
+
 ACTIVATION_CODES = {"sigmoid": 0, "tanh": 1}
 """ELM activations as :func:`elm_predict` numbers them (``app.compensation.elm``)."""
 

@@ -14,11 +14,13 @@ class ModelCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     robot_id: Id
-    kind: str = Field(
-        description="idw | kriging | elm (regional-kriging, kinematic, hybrid: later)"
-    )
+    kind: str = Field(description="kriging | regional-kriging | elm | idw | kinematic | hybrid")
     campaign_ids: Annotated[list[Id], Field(min_length=1)]
-    params: dict[str, Any] = Field(default_factory=dict, description="model parameters")
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="parameters of the kind (its defaults for the rest; an unknown or invalid "
+        "one is a 422 naming it); the stored model lists them all",
+    )
     correction_limit_mm: float | None = Field(
         None,
         gt=0,

@@ -46,7 +46,7 @@ from app.services.campaigns import campaign_arrays, get_campaign
 from app.services.job_rows import mark_row_crashed, run_row_job
 from app.services.models import get_model_row
 from app.services.robots import kinematics_of
-from app.services.training import CV_FOLDS, regional_inputs, training_data
+from app.services.training import CV_FOLDS, model_context, regional_inputs, training_data
 
 log = logging.getLogger("robopcs.analysis")
 
@@ -263,12 +263,8 @@ def _report_inputs(db: Session, row: ErrorModelRow) -> dict[str, Any]:
     n = len(data["joints"])
     if n < 2:
         raise ProblemError(409, f"model {row.id}: its campaigns hold {n} point(s)")
-    kinematics = None
     campaigns = [db.get(Campaign, cid) for cid in row.campaign_ids]
-    if type(create_model(row.kind, row.params)).needs_kinematics:
-        robot = db.get(Robot, row.robot_id)
-        assert robot is not None and campaigns[0] is not None
-        kinematics = (kinematics_of(robot), poses.pose_to_matrix(campaigns[0].tool))
+    kinematics, regions = model_context(db, row, create_model(row.kind, row.params), data)
     cv: CVResult = cross_validate(
         row.kind,
         row.params,
@@ -278,6 +274,7 @@ def _report_inputs(db: Session, row: ErrorModelRow) -> dict[str, Any]:
         k=min(k, n),
         seed=seed,
         kinematics=kinematics,
+        sample_regions=regions,
     )
     labels = np.concatenate(
         [

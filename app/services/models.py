@@ -82,7 +82,7 @@ def queue_model(*, db: Session, body: ModelCreate, created_by: str | None) -> Er
     if not regional and n < model.min_samples():
         raise invalid(
             ["body", "campaign_ids"],
-            f"{n} points; a {body.kind} model needs at least {model.min_samples}",
+            f"{n} points; a {body.kind} model needs at least {model.min_samples()}",
         )
     row = ErrorModelRow(
         robot_id=robot.id,

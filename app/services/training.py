@@ -35,8 +35,33 @@ def default_correction_limit_mm(training_max_mm: float) -> float:
 
 
 def training_data(db: Session, campaign_ids: list[int]) -> dict[str, np.ndarray]:
-    parts = [campaign_arrays(db=db, campaign_id=cid) for cid in campaign_ids]
+    """The campaigns' points pooled in campaign order (``campaign_arrays``), plus
+    ``region_id`` (n,): the region each point's campaign samples, -1 for none."""
+    parts = []
+    for cid in campaign_ids:
+        part = campaign_arrays(db=db, campaign_id=cid)
+        campaign = db.get(Campaign, cid)
+        region = -1 if campaign is None or campaign.region_id is None else campaign.region_id
+        part["region_id"] = np.full(len(part["joints"]), region, dtype=np.int64)
+        parts.append(part)
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def model_context(
+    db: Session, row: ErrorModelRow, model: Any, data: dict[str, np.ndarray]
+) -> tuple[tuple[Any, np.ndarray] | None, np.ndarray | None]:
+    """What ``fit(joints, xyz, errors)`` does not carry, for a global model of ``row``:
+    (nominal robot, campaign tool) when its kind needs kinematics, and the samples' region
+    ids when its kind uses them and every campaign samples a region; None otherwise."""
+    kinematics = None
+    if type(model).needs_kinematics:
+        robot = db.get(Robot, row.robot_id)
+        assert robot is not None
+        first = _campaign_rows(db, list(row.campaign_ids))[0]
+        kinematics = (kinematics_of(robot), poses.pose_to_matrix(first.tool))
+    regions = data["region_id"]
+    use_regions = type(model).uses_sample_regions and len(regions) and regions.min() >= 0
+    return kinematics, regions if use_regions else None
 
 
 def _campaign_rows(db: Session, campaign_ids: list[int]) -> list[Campaign]:
@@ -50,13 +75,10 @@ def _fit_global(db: Session, row: ErrorModelRow) -> tuple[Any, dict[str, Any]]:
     if len(data["joints"]) == 0:
         raise ValueError("the campaigns hold no measurements")
     model = create_model(row.kind, row.params)
-    kinematics = None
-    if type(model).needs_kinematics:
-        robot = db.get(Robot, row.robot_id)
-        assert robot is not None
-        first = _campaign_rows(db, list(row.campaign_ids))[0]
-        kinematics = (kinematics_of(robot), poses.pose_to_matrix(first.tool))
+    kinematics, regions = model_context(db, row, model, data)
+    if kinematics is not None:
         model.set_kinematics(*kinematics)
+    model.set_sample_regions(regions)
     model.fit(data["joints"], data["nominal"], data["error"])
     folds = min(CV_FOLDS, len(data["joints"]))
     cv = cross_validate(
@@ -67,6 +89,7 @@ def _fit_global(db: Session, row: ErrorModelRow) -> tuple[Any, dict[str, Any]]:
         data["error"],
         k=folds,
         kinematics=kinematics,
+        sample_regions=regions,
     ).to_dict()
     return model, cv
 

@@ -17,14 +17,20 @@ PERTURBED = dict(
 )
 
 
-def _campaign_with_smooth_errors(client, robot_id: int, n: int = 150) -> tuple[int, np.ndarray]:  # type: ignore[no-untyped-def]
+CENTRE_Q = (20.0, -60.0, 70.0, 10.0, 50.0, -20.0)
+
+
+def _campaign_with_smooth_errors(  # type: ignore[no-untyped-def]
+    client, robot_id: int, n: int = 150, centre=CENTRE_Q, region_id: int | None = None
+) -> tuple[int, np.ndarray]:
     """Errors from a slightly different DH: a smooth, realistic field in joint space,
     sampled densely (+-10 deg around one configuration) as a region's campaign is."""
     rng = np.random.default_rng(11)
-    joints = np.array([20.0, -60.0, 70.0, 10.0, 50.0, -20.0]) + rng.uniform(-10, 10, (n, 6))
+    joints = np.array(centre) + rng.uniform(-10, 10, (n, 6))
     nominal = np.array([reference_tcp(list(q), KR500_TOOL) for q in joints])
     true = np.array([reference_tcp(list(q), KR500_TOOL, PERTURBED) for q in joints])
-    c = client.post("/api/v1/campaigns", json={"robot_id": robot_id, "name": f"c{n}"}).json()
+    body = {"robot_id": robot_id, "name": f"c{n}-{centre[0]}", "region_id": region_id}
+    c = client.post("/api/v1/campaigns", json=body).json()
     r = client.post(
         f"/api/v1/campaigns/{c['id']}/measurements",
         json={
@@ -101,8 +107,18 @@ def test_bad_model_requests_store_nothing(client, counts) -> None:
     robot = make_robot(client)
     other = make_robot(client, name="other")
     cid, _ = _campaign_with_smooth_errors(client, robot["id"], n=20)
+    few, _ = _campaign_with_smooth_errors(client, robot["id"], n=5)
     empty = client.post("/api/v1/campaigns", json={"robot_id": robot["id"], "name": "e"}).json()
     before = counts()
+    body = assert_problem(
+        client.post(
+            "/api/v1/models",
+            json={"robot_id": robot["id"], "campaign_ids": [few], "kind": "kinematic"},
+        ),
+        422,
+        "5 points; a kinematic model needs at least 12",
+    )
+    assert body["errors"][0]["loc"] == ["body", "campaign_ids"]
     base = {"robot_id": robot["id"], "campaign_ids": [cid]}
     body = assert_problem(
         client.post("/api/v1/models", json={**base, "kind": "magic"}), 422, "unknown model kind"
@@ -150,3 +166,34 @@ def test_kinematic_and_hybrid_need_the_robot_and_get_it(client) -> None:
         assert m["metrics"]["cv_max_mm"] < 1e-3, (kind, m["metrics"])
         pred = client.post(f"/api/v1/models/{mid}/predict", json={"joints": held_out.tolist()})
         assert np.abs(np.array(pred.json()["errors"]) - want).max() < 1e-4, kind
+
+
+def test_hybrid_on_region_campaigns_has_a_residual_per_region(client) -> None:
+    """Default-tool campaigns that sample two regions: one identification, one residual
+    kriging per region (diagnostics name the regions), and it still predicts the field."""
+    robot = make_robot(client, "kr500-hybrid-regions")
+    rid = robot["id"]
+    cids, region_ids = [], []
+    for k, centre in enumerate([CENTRE_Q, (-30.0, -70.0, 80.0, -20.0, 60.0, 30.0)]):
+        pose = client.post(f"/api/v1/robots/{rid}/fk", json={"joints": [list(centre)]})
+        center = pose.json()["poses"][0]
+        region = client.post(
+            f"/api/v1/robots/{rid}/regions",
+            json={"name": f"h{k}", "center": center, "max_angle_deg": 30},
+        )
+        assert region.status_code == 201, region.text
+        region_ids.append(region.json()["id"])
+        cid, _ = _campaign_with_smooth_errors(
+            client, rid, n=60, centre=centre, region_id=region_ids[-1]
+        )
+        cids.append(cid)
+    body = {"kind": "hybrid", "campaign_ids": cids, "params": {"residual_per_region": True}}
+    r = client.post("/api/v1/models", json={"robot_id": rid, **body})
+    assert r.status_code == 202, r.text
+    m = _wait(client, r.json()["id"])
+    assert m["status"] == "ready", m["error"]
+    assert m["params"]["residual_per_region"] is True
+    residual = m["diagnostics"]["residual"]
+    assert sorted(residual["regions"]) == sorted(str(i) for i in region_ids)
+    assert all(d["diagnostics"]["n_train"] == 60 for d in residual["regions"].values())
+    assert m["metrics"]["cv_max_mm"] < 1e-3  # geometric-only errors: the identification spans them

@@ -193,3 +193,86 @@ def test_residual_variogram_by_leave_one_out_filters_tracker_noise(field, ng_tes
     assert rms(loo, *ng_test) < 0.9 * rms(wls, *ng_test)
     nuggets = np.array([v.nugget for v in loo.residual.variograms])
     assert np.median(nuggets) > 0.25 * 0.02**2
+
+
+PER_REGION = {"residual_per_region": True}
+
+
+def _two_regions(q):
+    """Region ids 7 / 9 by the sign of A1 relative to its median (two halves of the box)."""
+    return np.where(q[:, 0] > np.median(q[:, 0]), 9, 7)
+
+
+def test_per_region_residuals_are_each_regions_kriging(fitted, field, ng_train, ng_test) -> None:
+    """With sample regions: one identification over all samples, one residual kriging per
+    region on that region's residuals, a query answered by its nearest sample's region
+    (reference: standalone models and a k-d tree)."""
+    from scipy.spatial import cKDTree
+
+    q, p, e = ng_train
+    qt, pt, _ = ng_test
+    labels = _two_regions(q)
+    hyb = create_model("hybrid", PER_REGION).set_kinematics(field.nominal, field.tool)
+    hyb.set_sample_regions(labels).fit(q, p, e)
+    kin: KinematicErrorModel = fitted["kinematic"]
+    residual = e - kin.predict(q, p)
+    refs = {
+        r: KrigingModel().fit(q[labels == r], p[labels == r], residual[labels == r]) for r in (7, 9)
+    }
+    _, nearest = cKDTree(q).query(qt, k=1)
+    want = kin.predict(qt, pt)
+    for r, ref in refs.items():
+        rows = labels[nearest] == r
+        want[rows] += ref.predict(qt[rows], pt[rows])
+    assert 0 < (labels[nearest] == 7).sum() < len(qt)  # both regions answer queries
+    np.testing.assert_allclose(hyb.predict(qt, pt), want, atol=1e-9)
+    for i in (0, 1, 5):
+        np.testing.assert_allclose(hyb.predict_one(qt[i], pt[i]), want[i], atol=1e-9)
+    assert hyb.residual_regions == [7, 9]
+    d = hyb.diagnostics["residual"]
+    assert sorted(d["regions"]) == ["7", "9"]
+    assert d["regions"]["9"]["training_residual_mm"]["max"] == pytest.approx(
+        np.linalg.norm(residual[labels == 9], axis=1).max(), rel=1e-12
+    )
+    loaded = load_model(hyb.to_bytes())
+    assert loaded.params == hyb.params and loaded.residual_regions == [7, 9]
+    np.testing.assert_array_equal(loaded.predict(qt, pt), hyb.predict(qt, pt))
+    # per region off: one residual model, as without labels
+    one = create_model("hybrid", {"residual_per_region": False})
+    one.set_kinematics(field.nominal, field.tool).set_sample_regions(labels).fit(q, p, e)
+    np.testing.assert_allclose(one.predict(qt, pt), fitted["hybrid"].predict(qt, pt), atol=1e-12)
+    assert one.residual_regions is None
+
+
+def test_per_region_falls_back_to_one_residual_for_a_tiny_region(field, ng_train) -> None:
+    from app.compensation.hybrid import MIN_REGION_SAMPLES
+
+    q, p, e = ng_train
+    labels = np.zeros(len(q), dtype=np.int64)
+    labels[: MIN_REGION_SAMPLES - 1] = 1
+    hyb = create_model("hybrid", PER_REGION).set_kinematics(field.nominal, field.tool)
+    hyb.set_sample_regions(labels).fit(q, p, e)
+    assert hyb.residual_regions is None and len(hyb.residuals) == 1
+    assert "region(s) [1]" in hyb.diagnostics["residual_per_region"]
+
+
+def test_sample_regions_must_match_the_samples(field, ng_train) -> None:
+    q, p, e = ng_train
+    hyb = create_model("hybrid", PER_REGION).set_kinematics(field.nominal, field.tool)
+    with pytest.raises(ModelFitError, match="2 sample regions for 300"):
+        hyb.set_sample_regions([1, 2]).fit(q, p, e)
+    with pytest.raises(ModelFitError, match="integer ids"):
+        hyb.set_sample_regions(np.full(len(q), 0.5))
+
+
+def test_cross_validation_passes_each_folds_regions(field, ng_train) -> None:
+    q, p, e = ng_train
+    labels = _two_regions(q)
+    kin = (field.nominal, field.tool)
+    with_regions = cross_validate(
+        "hybrid", PER_REGION, q, p, e, k=3, kinematics=kin, sample_regions=labels
+    )
+    without = cross_validate("hybrid", PER_REGION, q, p, e, k=3, kinematics=kin)
+    assert with_regions.rms_mm != without.rms_mm  # the labels reached the folds' models
+    with pytest.raises(ValueError, match="3 sample regions"):
+        cross_validate("hybrid", {}, q, p, e, k=3, kinematics=kin, sample_regions=[1, 2, 3])

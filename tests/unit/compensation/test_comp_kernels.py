@@ -62,6 +62,14 @@ def test_nearest_distance_equals_kdtree():
     assert np.all(kernels.nearest_distance(XT, X_train[:3]) == 0.0)
 
 
+def test_nearest_index_equals_kdtree():
+    rng = np.random.default_rng(5)
+    X_train = rng.normal(size=(400, 6))
+    X = np.vstack([X_train[[3, 7]], rng.normal(scale=2.0, size=(60, 6))])
+    _, want = cKDTree(X_train).query(X, k=1)
+    np.testing.assert_array_equal(kernels.nearest_index(X_train.T.copy(), X), want)
+
+
 @pytest.mark.parametrize("activation", ["sigmoid", "tanh"])
 def test_elm_predict_equals_hidden_layer_product(activation):
     """The compiled ELM output equals hidden_layer(standardized X) @ beta (the fit's form)."""
