@@ -98,6 +98,10 @@ def _stats(d: np.ndarray) -> dict[str, float]:
     }
 
 
+def _stats_or_none(d: np.ndarray) -> dict[str, float] | None:
+    return _stats(d) if len(d) else None
+
+
 def _deg_stats(d: np.ndarray) -> dict[str, float]:
     return {
         "mean_deg": round(float(d.mean()), 4),
@@ -519,6 +523,7 @@ def main_http(url: str, key: str, kinds: list[tuple[str, str, dict]]) -> dict[st
                 "predict_wall_s": round(p_wall, 3),
                 "predict_us_per_point": round(1e6 * p_wall / len(pred), 2),
                 "share_extrapolating": round(float(np.mean(far)), 4),
+                "after_not_extrapolating": _stats_or_none(after[~far]),
                 "input": (m["diagnostics"] or {}).get("input_space"),
             }
             print(
@@ -565,6 +570,7 @@ def main_http(url: str, key: str, kinds: list[tuple[str, str, dict]]) -> dict[st
             "after": _stats(after),
             "after_reregistered": _stats(rigid.residuals_mm),
             "share_extrapolating": round(float(np.mean(far)), 4),
+            "after_not_extrapolating": _stats_or_none(after[~far]),
             "predict_wall_s": round(p_wall, 3),
             "predict_us_per_point": round(1e6 * p_wall / len(pred), 2),
         }
@@ -573,22 +579,27 @@ def main_http(url: str, key: str, kinds: list[tuple[str, str, dict]]) -> dict[st
 
 
 def table_http(res: dict[str, Any]) -> str:
-    def f(s: dict[str, float]) -> str:
-        return f"{s['mean_mm']:.3f} / {s['max_mm']:.3f} / {s['rms_mm']:.3f}"
+    def f(s: dict[str, float] | None) -> str:
+        return "-" if s is None else f"{s['mean_mm']:.3f} / {s['max_mm']:.3f} / {s['rms_mm']:.3f}"
+
+    def flagged(m: dict[str, Any]) -> str:
+        # the /predict answer's per-point extrapolation flags (beyond the model's threshold)
+        return f"{100 * m['share_extrapolating']:.1f} % | {f(m.get('after_not_extrapolating'))}"
 
     lines = [
         "| data | model | before mean / max / RMS mm | after mean / max / RMS mm | "
-        "train s (fit + CV) | predict ms (HTTP) |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "flagged extrapolation | after, unflagged points | train s (fit + CV) | "
+        "predict ms (HTTP) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for split, row in res["splits"].items():
         label = f"A {split} ({row['n_train']}/{row['n_test']})"
         for name, m in row["models"].items():
             if "failed" in m:
-                lines.append(f"| {label} | {name} | {f(row['before'])} | failed | - | - |")
+                lines.append(f"| {label} | {name} | {f(row['before'])} | failed | - | - | - | - |")
                 continue
             lines.append(
-                f"| {label} | {name} | {f(row['before'])} | {f(m['after'])} | "
+                f"| {label} | {name} | {f(row['before'])} | {f(m['after'])} | {flagged(m)} | "
                 f"{m['training_s']:.1f} | {1000 * m['predict_wall_s']:.0f} |"
             )
     row = res["series_D"]
@@ -597,7 +608,7 @@ def table_http(res: dict[str, Any]) -> str:
             continue
         lines.append(
             f"| D (A random50 models) | {name} | {f(row['before'])} | {f(m['after'])} "
-            f"(re-registered: {f(m['after_reregistered'])}) | - | "
+            f"(re-registered: {f(m['after_reregistered'])}) | {flagged(m)} | - | "
             f"{1000 * m['predict_wall_s']:.0f} |"
         )
     return "\n".join(lines)
