@@ -4861,10 +4861,14 @@ components:
       properties:
         a:
           type: number
+          maximum: 1000000.0
+          minimum: -1000000.0
           title: A
           description: link length, mm
         d:
           type: number
+          maximum: 1000000.0
+          minimum: -1000000.0
           title: D
           description: link offset, mm
         alpha:
@@ -6545,12 +6549,12 @@ components:
           title: Joint Limits
         default_tool:
           anyOf:
-          - $ref: '#/components/schemas/Pose'
+          - $ref: '#/components/schemas/RobotPose'
           - type: 'null'
           description: W_T_T of the controller's default tool
         base:
           anyOf:
-          - $ref: '#/components/schemas/Pose'
+          - $ref: '#/components/schemas/RobotPose'
           - type: 'null'
           description: mounting B_T_0; identity by default
       additionalProperties: false
@@ -6617,6 +6621,45 @@ components:
       - base
       - created_at
       title: RobotOut
+    RobotPose:
+      properties:
+        x:
+          type: number
+          maximum: 1000000.0
+          minimum: -1000000.0
+          title: X
+        y:
+          type: number
+          maximum: 1000000.0
+          minimum: -1000000.0
+          title: Y
+        z:
+          type: number
+          maximum: 1000000.0
+          minimum: -1000000.0
+          title: Z
+        a:
+          type: number
+          title: A
+          default: 0.0
+        b:
+          type: number
+          title: B
+          default: 0.0
+        c:
+          type: number
+          title: C
+          default: 0.0
+      additionalProperties: false
+      type: object
+      required:
+      - x
+      - y
+      - z
+      title: RobotPose
+      description: 'A pose stored on a robot record (mounting, default tool): position bounded by
+
+        :data:`MAX_ROBOT_LENGTH_MM`.'
     SamplingPlanOut:
       properties:
         poses:

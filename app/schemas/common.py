@@ -7,6 +7,12 @@ from typing import Annotated, Any
 from pydantic import BaseModel, ConfigDict, Field
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+MAX_ROBOT_LENGTH_MM = 1e6
+"""Largest |length| a robot record accepts (1 km): a bigger one is a typo, and 4x4 products of
+lengths near the float limit overflow to inf and NaN inside forward kinematics."""
+RobotLength = Annotated[
+    float, Field(allow_inf_nan=False, ge=-MAX_ROBOT_LENGTH_MM, le=MAX_ROBOT_LENGTH_MM)
+]
 MAX_ID = 2_147_483_647
 """Ids are 32-bit integers in every backend."""
 Id = Annotated[int, Field(ge=1, le=MAX_ID)]
@@ -36,6 +42,15 @@ class Pose(BaseModel):
     def from_list(cls, v: Any) -> Pose:
         x, y, z, a, b, c = (float(t) for t in v)
         return cls(x=x, y=y, z=z, a=a, b=b, c=c)
+
+
+class RobotPose(Pose):
+    """A pose stored on a robot record (mounting, default tool): position bounded by
+    :data:`MAX_ROBOT_LENGTH_MM`."""
+
+    x: RobotLength
+    y: RobotLength
+    z: RobotLength
 
 
 class ValidationIssue(BaseModel):

@@ -7,7 +7,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from app.schemas.common import XYZ, FiniteFloat, Id, Joints, Pose
+from app.schemas.common import XYZ, FiniteFloat, Id, Joints, Pose, RobotLength, RobotPose
 
 Name = Annotated[
     str,
@@ -20,8 +20,8 @@ class DHRow(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    a: FiniteFloat = Field(description="link length, mm")
-    d: FiniteFloat = Field(description="link offset, mm")
+    a: RobotLength = Field(description="link length, mm")
+    d: RobotLength = Field(description="link offset, mm")
     alpha: FiniteFloat = Field(description="link twist, deg")
     theta_offset: FiniteFloat = Field(0.0, description="DH angle at axis value 0, deg")
     direction: Literal[1, -1] = 1
@@ -38,8 +38,10 @@ class RobotCreate(BaseModel):
     preset: str | None = Field(None, description="see GET /api/v1/robot-presets")
     dh: Annotated[list[DHRow], Field(min_length=6, max_length=6)] | None = None
     joint_limits: Annotated[list[JointLimit], Field(min_length=6, max_length=6)] | None = None
-    default_tool: Pose | None = Field(None, description="W_T_T of the controller's default tool")
-    base: Pose | None = Field(None, description="mounting B_T_0; identity by default")
+    default_tool: RobotPose | None = Field(
+        None, description="W_T_T of the controller's default tool"
+    )
+    base: RobotPose | None = Field(None, description="mounting B_T_0; identity by default")
 
     @model_validator(mode="after")
     def _preset_or_dh(self) -> RobotCreate:

@@ -63,6 +63,27 @@ def test_bad_robot_bodies(client, counts) -> None:
     assert counts() == before
 
 
+def test_absurd_robot_lengths_are_refused(client, counts) -> None:
+    """Lengths beyond 1 km would overflow forward kinematics to inf and NaN (found by the
+    schemathesis run: a 500 from /fk and /tcp-calibrations on such a robot): 422 on the field."""
+    before = counts()
+    dh = [{"a": 0, "d": 100 * i, "alpha": 90} for i in range(6)]
+    dh[2]["d"] = 1.5e308
+    body = assert_problem(client.post("/api/v1/robots", json={"name": "x", "dh": dh}), 422)
+    assert body["errors"][0]["loc"] == ["body", "dh", 2, "d"]
+    for field in ("base", "default_tool"):
+        huge = {"x": 0.0, "y": -2e6, "z": 0.0}
+        r = client.post(
+            "/api/v1/robots", json={"name": "x", "preset": "kuka-kr500-2830", field: huge}
+        )
+        body = assert_problem(r, 422)
+        assert body["errors"][0]["loc"] == ["body", field, "y"]
+    dh[2]["d"] = 1e6  # the bound itself is accepted
+    assert client.post("/api/v1/robots", json={"name": "big", "dh": dh}).status_code == 201
+    after = counts()
+    assert after["robots"] == before["robots"] + 1
+
+
 def test_unknown_robot_is_404(client) -> None:
     assert_problem(client.get("/api/v1/robots/999"), 404, "robot 999")
 
