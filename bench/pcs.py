@@ -7,6 +7,8 @@ data (every one compensated, none refused). The service runs under uvicorn in a 
 
 * ``http_exchange``: POST /api/v1/pcs/840d/{id}/exchange with keep-alive, one point after the
   other (what an HMI does): request sent -> R values received.
+* ``http_compensate``: the same frames, as base-frame poses, through POST
+  /api/v1/robots/{id}/compensate: the compensation without the R-block and WCS handling.
 * ``opcua_nc_100ms``: the NC side as PCS_COMP.SPF does it (R100 = 1, then G4 F0.1 + STOPRE
   rounds of 100 ms); the bridge polls R100 every 100 ms: R100 = 1 written -> R100 = 3 seen.
 * ``opcua_nc_10ms``: the same with the NC checking every 10 ms, to show the bridge's own part
@@ -45,8 +47,11 @@ CENTRE = np.array([20.0, -60.0, 70.0, 10.0, 50.0, -20.0])
 WCS = [1500.0, -200.0, 800.0, 30.0, 0.0, 0.0]
 
 
-def _setup(http: httpx.Client, rng: np.random.Generator) -> tuple[int, list[list[float]]]:
-    """Robot, IDW model on a smooth synthetic error field, WCS; desired NC frames."""
+def _setup(
+    http: httpx.Client, rng: np.random.Generator
+) -> tuple[int, list[list[float]], list[list[float]]]:
+    """Robot, IDW model on a smooth synthetic error field, WCS; desired NC frames and the same
+    frames as KUKA base-frame poses."""
     preset = PRESETS["kuka-kr500-2830"]
     tool = pose_to_matrix(preset.default_tool)
     rid = http.post("/api/v1/robots", json={"name": "kr500", "preset": preset.name}).json()["id"]
@@ -75,8 +80,9 @@ def _setup(http: httpx.Client, rng: np.random.Generator) -> tuple[int, list[list
     http.put(f"/api/v1/pcs/840d/{rid}/settings", json=wcs).raise_for_status()
     q_test = CENTRE + rng.uniform(-7, 7, (400, 6))
     T = fk_dh(preset.kinematics, q_test, tool)
-    nc = [list(kuka_pose_to_nc(matrix_to_pose(t), base_T_wcs=pose_to_matrix(WCS))) for t in T]
-    return rid, nc
+    kuka = [matrix_to_pose(t).tolist() for t in T]
+    nc = [list(kuka_pose_to_nc(k, base_T_wcs=pose_to_matrix(WCS))) for k in kuka]
+    return rid, nc, kuka
 
 
 def _stats(ms: list[float]) -> dict[str, float]:
@@ -101,6 +107,21 @@ def bench_http(http: httpx.Client, rid: int, nc: list[list[float]], n: int) -> d
         if seq > 5:  # warm-up: model load, first IK
             ms.append(dt_ms)
             codes[code] = codes.get(code, 0) + 1
+    return {**_stats(ms), "refused": len(ms) - codes.get(200, 0), "codes": codes}
+
+
+def bench_http_compensate(http: httpx.Client, rid: int, kuka: list[list[float]], n: int) -> dict:
+    """The same frames through POST /robots/{id}/compensate (base frame, no R block, no WCS):
+    what the exchange costs beyond the compensation itself."""
+    url = f"/api/v1/robots/{rid}/compensate"
+    ms, codes = [], {}
+    for k, pose in enumerate(kuka[: n + 5]):
+        t0 = time.perf_counter()
+        r = http.post(url, json={"pose": dict(zip("xyzabc", pose, strict=True))})
+        dt_ms = 1e3 * (time.perf_counter() - t0)
+        if k >= 5:
+            ms.append(dt_ms)
+            codes[r.status_code] = codes.get(r.status_code, 0) + 1
     return {**_stats(ms), "refused": len(ms) - codes.get(200, 0), "codes": codes}
 
 
@@ -162,8 +183,11 @@ def main() -> None:
         env = devserver.service_env(db_url, admin_key=KEY, data_dir=tmp / "data")
         with devserver.server_process(db_url, admin_key=KEY, tmp=tmp) as srv:
             with httpx.Client(base_url=srv.url, headers={"X-API-Key": KEY}, timeout=30) as http:
-                rid, nc = _setup(http, rng)
-                rows = {"http_exchange": bench_http(http, rid, nc, args.points * 3)}
+                rid, nc, kuka = _setup(http, rng)
+                rows = {
+                    "http_exchange": bench_http(http, rid, nc, args.points * 3),
+                    "http_compensate": bench_http_compensate(http, rid, kuka, args.points * 3),
+                }
             rows.update(bench_opcua(env, tmp, rid, nc[200:], args.points))
     print("| path | n | mean ms | p50 ms | p99 ms | max ms | refused |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
