@@ -330,12 +330,23 @@ class DrillReport:
         return "\n".join(lines)
 
 
+def _retry_after_s(r: httpx.Response) -> float:
+    """Retry-After of a response in seconds (delay-seconds form; 1 s when absent or a date)."""
+    try:
+        return max(0.0, float(r.headers.get("Retry-After", "1")))
+    except ValueError:
+        return 1.0
+
+
 # -- the client -----------------------------------------------------------------------------
 class TrackerClient:
     """Drives a robopcs service at ``url`` with the simulated ``cell`` of ``scenario``.
 
     ``http`` may be any ``httpx.Client`` (e.g. a Starlette TestClient) instead of a new one.
     The client keeps the robot, regions, region tools and stored base frame it last saw.
+    A 429 (the service's rate limit refused the request before applying anything) is sent
+    again after its ``Retry-After``, at most ``retry_429`` times and ``max_retry_wait_s`` of
+    waiting per request; then it is a :class:`ServiceError` like any other refusal.
     """
 
     def __init__(
@@ -347,8 +358,13 @@ class TrackerClient:
         *,
         timeout_s: float = 30.0,
         http: httpx.Client | None = None,
+        retry_429: int = 5,
+        max_retry_wait_s: float = 30.0,
     ) -> None:
         self.cell = cell
+        self.retry_429 = retry_429
+        self.max_retry_wait_s = max_retry_wait_s
+        self._sleep = time.sleep
         self.scenario = scenario
         self._own_http = http is None
         self.http = http or httpx.Client(
@@ -371,8 +387,18 @@ class TrackerClient:
 
     # -- HTTP ---------------------------------------------------------------------------------
     def request(self, method: str, path: str, **kwargs: Any) -> Any:
-        """JSON body of a 2xx answer; :class:`ServiceError` (problem+json detail) otherwise."""
-        r = self.http.request(method, path, **kwargs)
+        """JSON body of a 2xx answer; :class:`ServiceError` (problem+json detail) otherwise
+        (after the 429 retries of the class docstring)."""
+        waited = 0.0
+        for attempt in range(self.retry_429 + 1):
+            r = self.http.request(method, path, **kwargs)
+            if r.status_code != 429 or attempt == self.retry_429:
+                break
+            wait = _retry_after_s(r)
+            if waited + wait > self.max_retry_wait_s:
+                break
+            self._sleep(wait)
+            waited += wait
         if r.status_code >= 400:
             try:
                 body = r.json()
