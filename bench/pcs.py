@@ -181,7 +181,9 @@ def main() -> None:
         upgrade(db_url)
         # the bridge runs with the service's environment: same database and settings
         env = devserver.service_env(db_url, admin_key=KEY, data_dir=tmp / "data")
-        with devserver.server_process(db_url, admin_key=KEY, tmp=tmp) as srv:
+        # rate limit off: one client sending back to back would meet /compensate's 100/s
+        no_limit = {"ROBOPCS_RATE_LIMIT_PER_S": "0"}
+        with devserver.server_process(db_url, admin_key=KEY, tmp=tmp, extra_env=no_limit) as srv:
             with httpx.Client(base_url=srv.url, headers={"X-API-Key": KEY}, timeout=30) as http:
                 rid, nc, kuka = _setup(http, rng)
                 rows = {
@@ -204,7 +206,8 @@ def main() -> None:
             "cpus": os.cpu_count(),
             "platform": platform.platform(),
         },
-        "setup": "KR500, IDW model on 150 synthetic points, SQLite, loopback; bridge polls "
+        "setup": "KR500, IDW model on 150 synthetic points, SQLite, loopback, rate limit off; "
+        "one keep-alive client, one request after the other; bridge polls "
         "R100 every 100 ms; NC loop polls every 100 ms (PCS_COMP.SPF) or 10 ms",
         "results": rows,
     }

@@ -217,7 +217,8 @@ def active_out(*, db: Session, robot_id: int) -> ActiveModelOut:
 class ModelCache:
     """Loaded models by id (artifacts are immutable, so entries never go stale) and each
     robot's active model id, re-read at most every ``active_ttl_s`` so an activation on
-    another replica is picked up within that time."""
+    another replica is picked up within that time; likewise each robot's 840D settings
+    (``keep_settings``), which a PUT on another replica may change."""
 
     def __init__(self, max_models: int = 32, active_ttl_s: float = 0.5) -> None:
         self.max_models = max_models
@@ -225,6 +226,7 @@ class ModelCache:
         self._models: OrderedDict[int, ErrorModel] = OrderedDict()
         self._active: dict[int, tuple[int | None, float]] = {}
         self._prepared: dict[tuple[int, int | None], Any] = {}
+        self._settings: dict[int, tuple[Any, float]] = {}
         self._lock = threading.Lock()
 
     def model(self, row: ErrorModelRow) -> ErrorModel:
@@ -273,6 +275,18 @@ class ModelCache:
         with self._lock:
             self._active[robot_id] = (mid, now)
         return mid
+
+    def keep_settings(self, robot_id: int, settings: Any) -> None:
+        """The robot's 840D settings as just read from (or written to) the database."""
+        self._settings[robot_id] = (settings, time.monotonic())  # one dict write: atomic
+
+    def fresh_settings(self, robot_id: int) -> Any | None:
+        """The kept settings while younger than ``active_ttl_s``, else None (read them from
+        the database). Touches no database (event loop safe)."""
+        hit = self._settings.get(robot_id)
+        if hit is not None and time.monotonic() - hit[1] < self.active_ttl_s:
+            return hit[0]
+        return None
 
     def keep_prepared(self, key: tuple[int, int | None], prepared: Any) -> None:
         """Remember the last good /compensate preparation (robot, model, routes) for ``key``

@@ -285,11 +285,50 @@ def exchange(
     Raises only for an unknown robot (404) or unreadable stored settings; everything about
     the block or the compensation becomes R values with a negative code. ``layout``
     overrides the robot's (the bridge's command line). ``audit``: an AuditSpool (``record``).
+    The settings and a successful preparation are kept in ``cache`` for
+    :func:`exchange_prepared`.
     """
     robot = robot_service.get_robot(db=db, robot_id=robot_id)
     st = settings_of(robot)
-    lay = layout or st.layout
-    res = _exchange(db, cache, robot, st, lay, _clean_block(block))
+    cache.keep_settings(robot_id, st)
+
+    def prepared() -> Any:
+        prep = comp.prepare(db=db, cache=cache, robot_id=robot_id, model_id=None)
+        cache.keep_prepared((robot_id, None), prep)
+        return prep
+
+    return _answer(robot_id, st, layout or st.layout, block, prepared, audit, api_key_name, source)
+
+
+def exchange_prepared(
+    *,
+    robot_id: int,
+    settings: PcsSettings,
+    prep: Any,
+    block: Mapping[Any, Any] | Sequence[Any],
+    audit: Any | None = None,
+    api_key_name: str | None = None,
+    source: str = "hmi",
+) -> ExchangeResult:
+    """:func:`exchange` with the robot's settings and its active model's preparation already
+    at hand (kept by an earlier exchange or /compensate): no database, so the HMI route
+    answers on the event loop, as /compensate does."""
+    return _answer(
+        robot_id, settings, settings.layout, block, lambda: prep, audit, api_key_name, source
+    )
+
+
+def _answer(
+    robot_id: int,
+    st: PcsSettings,
+    lay: RBlockLayout,
+    block: Mapping[Any, Any] | Sequence[Any],
+    prepared: Any,
+    audit: Any | None,
+    api_key_name: str | None,
+    source: str,
+) -> ExchangeResult:
+    res = _exchange(robot_id, st, lay, _clean_block(block), prepared)
     if audit is not None:
         audit.record(
             robot_id=robot_id,
@@ -321,13 +360,14 @@ def exchange(
 
 
 def _exchange(
-    db: Session,
-    cache: ModelCache,
-    robot: Robot,
+    robot_id: int,
     st: PcsSettings,
     lay: RBlockLayout,
     block: Mapping[Any, Any] | Sequence[Any],
+    prepared: Any,
 ) -> ExchangeResult:
+    """The R block answered; ``prepared()`` gives the active model's preparation (or raises
+    the refusal that becomes the block's code)."""
     try:
         req = rparams.decode_request(lay, block)  # type: ignore[arg-type]
     except rparams.PcsProtocolError as exc:
@@ -346,7 +386,7 @@ def _exchange(
     try:
         pk = nc_to_kuka_pose(req.pose_nc, st.convention, st.base_T_wcs)
         pose_kuka = [float(v) for v in pk]
-        prep = comp.prepare(db=db, cache=cache, robot_id=robot.id, model_id=None)
+        prep = prepared()
         model_id = prep.row.id
         out = comp.compensate_one(prep, pose_kuka)
         result = [float(out["pose"][k]) for k in "xyzabc"]
@@ -371,7 +411,7 @@ def _exchange(
             pose_kuka=pose_kuka,
         )
     except Exception as exc:  # the NC must get an answer; the reason goes to the audit log
-        log.exception("exchange failed for robot %s, seq %s", robot.id, req.seq)
+        log.exception("exchange failed for robot %s, seq %s", robot_id, req.seq)
         return ExchangeResult(
             values=dict(
                 rparams.write_order(lay, rparams.encode_refusal(lay, req.seq, "internal_error"))

@@ -220,6 +220,56 @@ def test_exchange_answers_the_compensated_frame_in_the_wcs(client) -> None:
     assert entries[2]["code"] == "unreachable" and entries[2]["response"]["detail"]
 
 
+def test_exchange_keeps_settings_like_the_active_model(client, app) -> None:
+    """The exchange answers from settings kept per process: a PUT on this replica is used by
+    the very next block, a change written by another replica (here: straight to the
+    database) once the kept copy is older than the cache's TTL."""
+    from app.db.models import Robot
+
+    robot = make_robot(client)
+    rid = robot["id"]
+    cid, _ = _campaign_with_smooth_errors(client, rid)
+    r = client.post("/api/v1/models", json={"robot_id": rid, "kind": "idw", "campaign_ids": [cid]})
+    client.post(f"/api/v1/models/{_wait(client, r.json()['id'])['id']}/activate")
+    cache = app.state.model_cache
+    cache.active_ttl_s = 60.0
+    pose = _pose_at([22.0, -58.0, 72.0, 8.0, 48.0, -18.0])
+    want_T = pose_matrix(
+        [
+            client.post(f"/api/v1/robots/{rid}/compensate", json={"pose": pose}).json()["pose"][k]
+            for k in "xyzabc"
+        ]
+    )
+    other_wcs = [1200.0, 300.0, 600.0, -45.0, 0.0, 0.0]
+    seq = iter(range(1, 100))
+
+    def answered_in(wcs: list[float], used: list[float]) -> bool:
+        """Send the pose in ``wcs`` coordinates; True when the answer maps back through
+        ``used`` to the /compensate answer."""
+        nc = ref_kuka_to_nc([pose[k] for k in "xyzabc"], wcs)
+        out = client.post(
+            f"/api/v1/pcs/840d/{rid}/exchange", json={"r": block(list(nc), next(seq), 1)}
+        ).json()
+        assert out["outcome"] == "ok", out
+        got = ref_nc_to_kuka_T([out["r"][str(n)] for n in range(109, 115)], used)
+        return bool(np.abs(got[:3, 3] - want_T[:3, 3]).max() < 1e-6)
+
+    def put(wcs: list[float]) -> None:
+        body = {"base_T_wcs": dict(zip("xyzabc", wcs, strict=True))}
+        assert client.put(f"/api/v1/pcs/840d/{rid}/settings", json=body).status_code == 200
+
+    put(WCS)
+    assert answered_in(WCS, WCS)
+    put(other_wcs)  # this replica: the next block uses it
+    assert answered_in(other_wcs, other_wcs)
+    with app.state.sessionmaker() as db:  # another replica writes WCS back
+        db.get(Robot, rid).base_T_wcs = WCS
+        db.commit()
+    assert answered_in(other_wcs, other_wcs)  # within the TTL: the kept settings
+    cache.active_ttl_s = 0.0
+    assert answered_in(WCS, WCS)  # past it: read again
+
+
 # -- NC programs ---------------------------------------------------------------------------------
 _FRAGMENTS = st.sampled_from(
     [

@@ -11,6 +11,7 @@ from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import EngineerDep, HmiDep, PathId, SessionDep
+from app.api.routes.compensation import kept_preparation
 from app.errors import ProblemError, invalid
 from app.schemas.common import Pose
 from app.schemas.pcs import (
@@ -59,7 +60,7 @@ def get_settings(robot_id: PathId, db: SessionDep, _: HmiDep) -> PcsSettingsOut:
 
 @router.put("/{robot_id}/settings", response_model=PcsSettingsOut)
 def put_settings(
-    robot_id: PathId, body: PcsSettingsIn, db: SessionDep, _: EngineerDep
+    robot_id: PathId, body: PcsSettingsIn, request: Request, db: SessionDep, _: EngineerDep
 ) -> PcsSettingsOut:
     """Replace the robot's 840D settings (omitted parts take their defaults)."""
     robot = robot_service.get_robot(db=db, robot_id=robot_id)
@@ -72,12 +73,13 @@ def put_settings(
         base_T_wcs=None if body.base_T_wcs is None else body.base_T_wcs.as_list(),
     )
     db.commit()
+    request.app.state.model_cache.keep_settings(robot_id, st)  # this replica: at once
     return _settings_out(robot_id, st)
 
 
 @router.post("/{robot_id}/exchange", response_model=ExchangeOut)
-def exchange(
-    robot_id: PathId, body: ExchangeRequest, request: Request, db: SessionDep, who: HmiDep
+async def exchange(
+    robot_id: PathId, body: ExchangeRequest, request: Request, who: HmiDep
 ) -> ExchangeOut:
     """One R block in, exactly the R values to write back out (write them in the given order:
     R[B+0] comes last).
@@ -89,14 +91,24 @@ def exchange(
     ``detail`` and in the audit log. HTTP errors only for what no NC block causes: 401/403,
     an unknown robot (404), a body that is not ``{"r": map or list}`` (422).
     """
-    res = service.exchange(
-        db=db,
-        cache=request.app.state.model_cache,
-        robot_id=robot_id,
-        block=body.r,
-        audit=request.app.state.audit,
-        api_key_name=who.name,
-    )
+    # As /compensate: on the event loop when the robot's settings and its active model's
+    # preparation are kept and fresh (the TTL of ModelCache), else in a worker thread with a
+    # database session (which keeps them for the next block).
+    state = request.app.state
+    cache = state.model_cache
+    settings = cache.fresh_settings(robot_id)
+    prep = None if settings is None else kept_preparation(cache, robot_id, None)
+    if prep is not None and state.kernels_warm:
+        res = service.exchange_prepared(
+            robot_id=robot_id,
+            settings=settings,
+            prep=prep,
+            block=body.r,
+            audit=state.audit,
+            api_key_name=who.name,
+        )
+    else:
+        res = await run_in_threadpool(_exchange_in_thread, state, robot_id, body.r, who.name)
     return ExchangeOut(
         r=res.as_json(),
         handshake=res.handshake,
@@ -108,6 +120,20 @@ def exchange(
         region=res.region,
         model_id=res.model_id,
     )
+
+
+def _exchange_in_thread(
+    state: Any, robot_id: int, block: Any, api_key_name: str | None
+) -> service.ExchangeResult:
+    with state.sessionmaker() as db:
+        return service.exchange(
+            db=db,
+            cache=state.model_cache,
+            robot_id=robot_id,
+            block=block,
+            audit=state.audit,
+            api_key_name=api_key_name,
+        )
 
 
 @router.post(
