@@ -288,6 +288,11 @@ class ModelCache:
             return hit[0]
         return None
 
+    def last_settings(self, robot_id: int) -> Any | None:
+        """The kept settings whatever their age: the fallback while the database is down."""
+        hit = self._settings.get(robot_id)
+        return None if hit is None else hit[0]
+
     def keep_prepared(self, key: tuple[int, int | None], prepared: Any) -> None:
         """Remember the last good /compensate preparation (robot, model, routes) for ``key``
         = (robot id, requested model id or None), the fallback while the database is down."""

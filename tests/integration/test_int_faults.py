@@ -2,7 +2,8 @@
 
 - PostgreSQL stopped while serving: on a PRIVATE PostgreSQL this test starts itself (initdb +
   pg_ctl in a temporary directory, DESIGN.md: the machine's shared server is never stopped):
-  /compensate keeps answering from the cached active model and key, a write gets 503 with a
+  /compensate and the 840D exchange keep answering from the cached active model, settings and
+  key, a write gets 503 with a
   reason, and every audit entry queued during the outage reaches the database once it is back.
 - the training worker killed mid-training: the job is failed with a reason, nothing of it is
   stored, and the next job runs.
@@ -34,6 +35,7 @@ from sqlalchemy import create_engine, text
 
 from app.db.migrate import upgrade
 from app.devserver import free_port, server_process
+from app.pcs.angles import kuka_pose_to_nc
 from tests.api.test_api_compensate import _pose_at
 from tests.api.test_api_models import _campaign_with_smooth_errors, _wait
 from tests.conftest import ADMIN_KEY, _truncate
@@ -172,7 +174,16 @@ def test_postgres_stopped_while_serving(private_pg: PrivatePostgres, tmp_path: P
         body = {"pose": POSE, "joints_hint": HINT}
         before = hmi.post(comp, json=body)
         assert before.status_code == 200, before.text
-        sent = 1
+        # the 840D exchange of the same frame (default settings: ORIRPY, WCS = base frame)
+        nc = kuka_pose_to_nc([POSE[k] for k in "xyzabc"]).tolist()
+        exchange = f"/api/v1/pcs/840d/{robot['id']}/exchange"
+
+        def block(seq: int) -> dict:
+            return {"r": [1.0, float(seq), float(seq), *nc]}
+
+        ex_before = admin.post(exchange, json=block(1))
+        assert ex_before.status_code == 200 and ex_before.json()["outcome"] == "ok", ex_before.text
+        sent = 2
 
         private_pg.stop()
         time.sleep(1.0)  # longer than the active-model (0.5 s) and key (0.5 s) cache TTLs
@@ -185,7 +196,15 @@ def test_postgres_stopped_while_serving(private_pg: PrivatePostgres, tmp_path: P
             answers.append(r.json())
         batch = hmi.post(f"{comp}/batch", json={"poses": [POSE, POSE]})
         assert batch.status_code == 200, batch.text
-        sent += 31
+        # the exchange answers from the settings and model it kept, with the same R values
+        for seq in range(2, 7):
+            ex = admin.post(exchange, json=block(seq))
+            assert ex.status_code == 200, ex.text
+            assert ex.json()["outcome"] == "ok" and ex.json()["model_id"] == m["id"]
+            got = [ex.json()["r"][str(n)] for n in range(109, 115)]
+            want = [ex_before.json()["r"][str(n)] for n in range(109, 115)]
+            assert np.allclose(got, want, atol=1e-9)
+        sent += 31 + 5
         # the same model answers, with the same correction as before the outage
         assert {a["model_id"] for a in answers} == {m["id"]}
         for a in answers:
@@ -200,7 +219,7 @@ def test_postgres_stopped_while_serving(private_pg: PrivatePostgres, tmp_path: P
         time.sleep(0.6)  # one flush attempt after the last record
         metrics = admin.get("/metrics").text
         pending = [ln for ln in metrics.splitlines() if ln.startswith("robopcs_audit_pending ")]
-        assert pending and float(pending[0].split()[1]) >= 31, pending
+        assert pending and float(pending[0].split()[1]) >= 36, pending
 
         private_pg.start()
         deadline = time.monotonic() + 30

@@ -8,6 +8,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
 from pydantic import ValidationError
+from sqlalchemy.exc import DBAPIError
+from sqlalchemy.exc import TimeoutError as SQLAlchemyTimeoutError
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import EngineerDep, HmiDep, PathId, SessionDep
@@ -125,11 +127,28 @@ async def exchange(
 def _exchange_in_thread(
     state: Any, robot_id: int, block: Any, api_key_name: str | None
 ) -> service.ExchangeResult:
-    with state.sessionmaker() as db:
-        return service.exchange(
-            db=db,
-            cache=state.model_cache,
+    """``service.exchange`` with a session of its own; while the database is unreachable,
+    the last settings and preparation this process kept (as /compensate's fallback: nothing
+    can change them while it is down)."""
+    cache = state.model_cache
+    try:
+        with state.sessionmaker() as db:
+            return service.exchange(
+                db=db,
+                cache=cache,
+                robot_id=robot_id,
+                block=block,
+                audit=state.audit,
+                api_key_name=api_key_name,
+            )
+    except (DBAPIError, SQLAlchemyTimeoutError):
+        settings, prep = cache.last_settings(robot_id), cache.last_prepared((robot_id, None))
+        if settings is None or prep is None:
+            raise
+        return service.exchange_prepared(
             robot_id=robot_id,
+            settings=settings,
+            prep=prep,
             block=block,
             audit=state.audit,
             api_key_name=api_key_name,
