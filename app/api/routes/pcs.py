@@ -101,14 +101,7 @@ async def exchange(
     settings = cache.fresh_settings(robot_id)
     prep = None if settings is None else kept_preparation(cache, robot_id, None)
     if prep is not None and state.kernels_warm:
-        res = service.exchange_prepared(
-            robot_id=robot_id,
-            settings=settings,
-            prep=prep,
-            block=body.r,
-            audit=state.audit,
-            api_key_name=who.name,
-        )
+        res = _answer_kept(state, robot_id, settings, prep, body.r, who.name)
     else:
         res = await run_in_threadpool(_exchange_in_thread, state, robot_id, body.r, who.name)
     return ExchangeOut(
@@ -145,14 +138,21 @@ def _exchange_in_thread(
         settings, prep = cache.last_settings(robot_id), cache.last_prepared((robot_id, None))
         if settings is None or prep is None:
             raise
-        return service.exchange_prepared(
-            robot_id=robot_id,
-            settings=settings,
-            prep=prep,
-            block=block,
-            audit=state.audit,
-            api_key_name=api_key_name,
-        )
+        return _answer_kept(state, robot_id, settings, prep, block, api_key_name)
+
+
+def _answer_kept(
+    state: Any, robot_id: int, settings: Any, prep: Any, block: Any, api_key_name: str | None
+) -> service.ExchangeResult:
+    """The block answered from kept settings and preparation (no database)."""
+    return service.exchange_prepared(
+        robot_id=robot_id,
+        settings=settings,
+        prep=prep,
+        block=block,
+        audit=state.audit,
+        api_key_name=api_key_name,
+    )
 
 
 @router.post(
