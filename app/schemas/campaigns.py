@@ -7,7 +7,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.schemas.common import XYZ, FiniteFloat, Id, Joints, Page, Pose
+from app.schemas.common import XYZ, FiniteFloat, FreeText, Id, Joints, Label, Page, Pose
 
 
 class RegionRef(BaseModel):
@@ -20,7 +20,7 @@ class CampaignCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     robot_id: Id
-    name: Annotated[str, Field(min_length=1, max_length=200)]
+    name: Annotated[Label, Field(min_length=1, max_length=200)]
     tool: Literal["default"] | RegionRef | Pose = Field(
         "default",
         description="tool active on the controller while measuring: 'default', "
@@ -30,7 +30,7 @@ class CampaignCreate(BaseModel):
     world_T_base: Pose | None = Field(
         None, description="defaults to a copy of the robot's current base frame"
     )
-    notes: Annotated[str, Field(max_length=10_000)] | None = None
+    notes: Annotated[FreeText, Field(max_length=10_000)] | None = None
 
 
 class ErrorStats(BaseModel):

@@ -4,9 +4,29 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+
+def _no_control_characters(v: str) -> str:
+    if any(ord(ch) < 32 or ord(ch) == 127 for ch in v):
+        raise ValueError("must not contain control characters (tab, newline, NUL, ...)")
+    return v
+
+
+def _no_nul(v: str) -> str:
+    if "\x00" in v:
+        raise ValueError("must not contain NUL characters")
+    return v
+
+
+Label = Annotated[str, AfterValidator(_no_control_characters)]
+"""A name shown in lists and logs: any printable text (PostgreSQL text refuses NUL, and a
+control character in a name would garble the JSON access log's readers)."""
+FreeText = Annotated[str, AfterValidator(_no_nul)]
+"""Notes and other free text: anything but NUL, which PostgreSQL's text type cannot store."""
+
 MAX_ROBOT_LENGTH_MM = 1e6
 """Largest |length| a robot record accepts (1 km): a bigger one is a typo, and 4x4 products of
 lengths near the float limit overflow to inf and NaN inside forward kinematics."""

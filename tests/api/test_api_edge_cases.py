@@ -243,3 +243,30 @@ def test_gimbal_lock_abc_accepted_in_request_branch(client, target_b: float, sta
         p = np.array([req[k] for k in "xyz"])
         c = np.array([out[k] for k in "xyz"])
         assert np.linalg.norm(c - p) < 5.0  # a correction of the size of the errors
+
+
+def test_nul_and_control_characters_in_names_are_422(client, counts) -> None:
+    """PostgreSQL text cannot hold NUL (found by the schemathesis run: a 500 on POST
+    /api-keys); names refuse every control character, notes only NUL. Nothing is stored."""
+    robot = make_robot(client)
+    rid = robot["id"]
+    before = counts()
+    names, notes = "control characters", "NUL"
+    cases = [
+        ("/api/v1/api-keys", {"name": "hmi\u00001", "role": "hmi"}, ["body", "name"], names),
+        ("/api/v1/api-keys", {"name": "hmi\n1", "role": "hmi"}, ["body", "name"], names),
+        ("/api/v1/campaigns", {"robot_id": rid, "name": "c\u0000"}, ["body", "name"], names),
+        (
+            "/api/v1/campaigns",
+            {"robot_id": rid, "name": "c", "notes": "a\u0000b"},
+            ["body", "notes"],
+            notes,
+        ),
+    ]
+    for url, body, loc, why in cases:
+        problem = assert_problem(client.post(url, json=body), 422, why)
+        assert problem["errors"][0]["loc"] == loc, problem
+    assert counts() == before
+    body = {"robot_id": rid, "name": "c 1", "notes": "line 1\nline 2\t"}
+    ok = client.post("/api/v1/campaigns", json=body)
+    assert ok.status_code == 201, ok.text

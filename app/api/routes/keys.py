@@ -9,6 +9,7 @@ from fastapi import APIRouter, Request
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.deps import AdminDep, PathId, SessionDep
+from app.schemas.common import Label
 from app.services import keys as service
 
 router = APIRouter(prefix="/api/v1/api-keys", tags=["auth"])
@@ -17,7 +18,7 @@ router = APIRouter(prefix="/api/v1/api-keys", tags=["auth"])
 class KeyCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    name: str = Field(min_length=1, max_length=100)
+    name: Label = Field(min_length=1, max_length=100)
     role: Literal["admin", "engineer", "hmi"]
 
 
