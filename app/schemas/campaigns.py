@@ -105,13 +105,13 @@ class PointIn(BaseModel):
 
     joints: Joints
     measured: XYZ
-    label: Annotated[str, Field(max_length=200)] | None = None
+    label: Annotated[Label, Field(max_length=200)] | None = None
     measured_abc: XYZ | None = Field(
         None, description="6-DoF: measured orientation in 'frame', KUKA A, B, C deg"
     )
     std: XYZ | None = Field(None, description="per-axis std of the position, mm")
     temperature_c: FiniteFloat | None = None
-    timestamp: Annotated[str, Field(max_length=64)] | None = None
+    timestamp: Annotated[Label, Field(max_length=64)] | None = None
 
 
 class MeasurementUpload(BaseModel):

@@ -9,8 +9,13 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 
 
+def has_control_characters(v: str) -> bool:
+    """True when ``v`` holds a C0 control character (NUL, tab, newline, ...) or DEL."""
+    return any(ord(ch) < 32 or ord(ch) == 127 for ch in v)
+
+
 def _no_control_characters(v: str) -> str:
-    if any(ord(ch) < 32 or ord(ch) == 127 for ch in v):
+    if has_control_characters(v):
         raise ValueError("must not contain control characters (tab, newline, NUL, ...)")
     return v
 

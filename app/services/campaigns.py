@@ -25,6 +25,7 @@ from app.schemas.campaigns import (
     PointOut,
     RegionRef,
 )
+from app.schemas.common import has_control_characters
 from app.services import robots as robot_service
 from app.services.kinematics import kinematic_model, tcp_positions
 
@@ -233,6 +234,11 @@ def _parse_csv_rows(
             # the column is VARCHAR(200): PostgreSQL would refuse the insert with a 500
             raise invalid(
                 ["body", f"line {lineno}", "label"], f"longer than {MAX_LABEL} characters"
+            )
+        if label is not None and has_control_characters(label):
+            # as the JSON upload's Label type: PostgreSQL text cannot hold NUL
+            raise invalid(
+                ["body", f"line {lineno}", "label"], "must not contain control characters"
             )
         labels.append(label)
         if len(values) > max_points:

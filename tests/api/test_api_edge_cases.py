@@ -270,3 +270,14 @@ def test_nul_and_control_characters_in_names_are_422(client, counts) -> None:
     body = {"robot_id": rid, "name": "c 1", "notes": "line 1\nline 2\t"}
     ok = client.post("/api/v1/campaigns", json=body)
     assert ok.status_code == 201, ok.text
+    # measurement labels, JSON and CSV
+    before = counts()
+    url = f"/api/v1/campaigns/{ok.json()['id']}/measurements"
+    point = {"joints": [10, -80, 100, 30, 40, 50], "measured": [1, 2, 3], "label": "p\u00001"}
+    problem = assert_problem(client.post(url, json={"points": [point]}), 422, names)
+    assert problem["errors"][0]["loc"] == ["body", "points", 0, "label"]
+    csv = "j1,j2,j3,j4,j5,j6,x,y,z,label\n10,-80,100,30,40,50,1,2,3,p\x011\n"
+    r = client.post(url, content=csv, headers={"Content-Type": "text/csv"})
+    problem = assert_problem(r, 422, names)
+    assert problem["errors"][0]["loc"] == ["body", "line 2", "label"]
+    assert counts() == before
