@@ -236,6 +236,24 @@ ADJACENT_EXTRA = (("region-2", "region-1"), ("region-4", "region-3"))
 """Adjacent-tool campaigns beyond the seed's: region 2 with region 1's tool, 4 with 3's."""
 
 
+def _li_target_checks(
+    regional: dict[str, dict[str, Any]], glob: dict[str, dict[str, Any]]
+) -> dict[str, dict[str, Any]]:
+    """Per region: regional max <= 0.25 mm and <= 0.4 x the global row's max."""
+    out = {}
+    for name, r in regional.items():
+        g = glob[name]["max_mm"]
+        out[name] = {
+            "regional_max_mm": r["max_mm"],
+            "global_max_mm": g,
+            "ratio": _r(r["max_mm"] / g),
+            "max_ok": r["max_mm"] <= TARGETS["li2023_regional_max_mm"],
+            "ratio_ok": r["max_mm"] <= TARGETS["li2023_regional_over_global_max"] * g,
+            "refused": r["refused"],
+        }
+    return out
+
+
 def run_li2023(url: str, key: str, model_error: bool = False) -> dict[str, Any]:
     sc = get_scenario("li2023")
     t0 = time.perf_counter()
@@ -265,19 +283,7 @@ def run_li2023(url: str, key: str, model_error: bool = False) -> dict[str, Any]:
                 rows[label]["model_error"] = log.last
             print(f"  li2023 {label}: done ({time.perf_counter() - t0:.0f} s)", flush=True)
     checks = {
-        fit: {
-            name: {
-                "regional_max_mm": r["max_mm"],
-                "global_max_mm": rows[glob_label]["regions"][name]["max_mm"],
-                "ratio": _r(r["max_mm"] / rows[glob_label]["regions"][name]["max_mm"]),
-                "max_ok": r["max_mm"] <= TARGETS["li2023_regional_max_mm"],
-                "ratio_ok": r["max_mm"]
-                <= TARGETS["li2023_regional_over_global_max"]
-                * rows[glob_label]["regions"][name]["max_mm"],
-                "refused": r["refused"],
-            }
-            for name, r in rows[reg_label]["regions"].items()
-        }
+        fit: _li_target_checks(rows[reg_label]["regions"], rows[glob_label]["regions"])
         for fit, (reg_label, glob_label) in LI_TARGET_PAIRS.items()
     }
     hyb = rows["hybrid (ours), default tool"]["regions"]

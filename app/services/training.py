@@ -60,7 +60,7 @@ def model_context(
         first = _campaign_rows(db, list(row.campaign_ids))[0]
         kinematics = (kinematics_of(robot), poses.pose_to_matrix(first.tool))
     regions = data["region_id"]
-    use_regions = type(model).uses_sample_regions and len(regions) and regions.min() >= 0
+    use_regions = type(model).uses_sample_regions and len(regions) > 0 and regions.min() >= 0
     return kinematics, regions if use_regions else None
 
 
