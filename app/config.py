@@ -92,6 +92,24 @@ class Settings(BaseSettings):
         "refused on every replica within this time); while the database is down the verified "
         "keys keep working",
     )
+    audit_spool_dir: Path | None = Field(
+        default=None,
+        description="local directory of the audit spool files (one per process; a mounted "
+        "volume in Docker); unset = `audit-spool` under data_dir",
+    )
+    audit_spool_max_bytes: int = Field(
+        default=8 * 1024**3,
+        ge=1024 * 1024,
+        description="bound on the audit spool files a process holds through a database "
+        "outage; beyond it the oldest entries are dropped (counted, logged). The default "
+        "holds 24 h at 100 answers/s (about 1 kB an entry)",
+    )
+    audit_fsync_interval_s: float = Field(
+        default=1.0,
+        gt=0,
+        description="the audit spool is fsynced this often (not per entry): a power loss "
+        "loses at most this long of entries, a killed process none",
+    )
     cors_origins: list[str] = Field(
         default=[],
         description="origins allowed by CORS (JSON list); empty = no CORS headers at all",
@@ -102,6 +120,10 @@ class Settings(BaseSettings):
         if self.database_url:
             return self.database_url
         return f"sqlite:///{(self.data_dir / 'robopcs.db').resolve()}"
+
+    @property
+    def audit_spool_path(self) -> Path:
+        return self.audit_spool_dir or self.data_dir / "audit-spool"
 
     @property
     def is_sqlite(self) -> bool:

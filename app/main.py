@@ -117,7 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.sessionmaker, app.state.key_cache, settings.key_revocation_poll_s
     )
     app.state.jobs = make_job_runner(settings)
-    app.state.audit = AuditSpool(app.state.sessionmaker)
+    app.state.audit = AuditSpool.from_settings(app.state.sessionmaker, settings)
     # the one compensation engine (services/engine.py): every compensating route calls it
     app.state.compensation = CompensationEngine(app.state.sessionmaker, app.state.audit)
     app.state.model_cache = app.state.compensation.cache

@@ -401,6 +401,13 @@ SECTIONS: tuple[Section, ...] = (
         included_markdown("load.md"),
     ),
     Section(
+        "Audit spool (durable, per process)",
+        "bench/audit.py",
+        _command("audit.json", "python bench/audit.py"),
+        ("audit.md", "audit.json"),
+        included_markdown("audit.md"),
+    ),
+    Section(
         "Configurations (the caller's arm branch)",
         "bench/configurations.py",
         _command("configurations.json", "python bench/configurations.py"),

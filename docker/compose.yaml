@@ -33,6 +33,9 @@ services:
       db: {condition: service_healthy}
       broker: {condition: service_healthy}
     environment: *robopcs-env
+    # the audit spool (ROBOPCS_AUDIT_SPOOL_DIR, set in the image): answered requests wait
+    # here through a database outage and survive a killed or replaced container
+    volumes: [auditspool:/var/lib/robopcs/audit-spool]
     ports: ["8000:8000"]
     healthcheck:
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/health')"]
@@ -49,3 +52,4 @@ services:
 volumes:
   pgdata:
   redisdata:
+  auditspool:

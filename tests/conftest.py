@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -89,7 +92,14 @@ def _truncate(url: str) -> None:
         engine.dispose()
 
 
+_SPOOLS = Path(tempfile.mkdtemp(prefix="robopcs-test-audit-"))
+atexit.register(shutil.rmtree, _SPOOLS, ignore_errors=True)
+
+
 def make_settings(database_url: str, **overrides: object) -> Settings:
+    # each app its own audit spool directory: a spool left by one test (a database outage
+    # it simulates) must not be replayed by the next test's app into its database
+    overrides.setdefault("audit_spool_dir", Path(tempfile.mkdtemp(dir=_SPOOLS)))
     return Settings(
         database_url=database_url,
         admin_key=ADMIN_KEY,

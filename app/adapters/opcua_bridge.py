@@ -420,7 +420,7 @@ class ServiceCompute:
             self.settings = self._settings or get_settings()
             self._engine = make_engine(self.settings.sqlalchemy_url)
             self._sessions = make_sessionmaker(self._engine)
-            self.audit = AuditSpool(self._sessions)
+            self.audit = AuditSpool.from_settings(self._sessions, self.settings)
             self._compensation = CompensationEngine(self._sessions, self.audit)
             self._compensation.kernels_warm = True  # the bridge's own thread: no event loop
             with self._sessions() as db:  # an unknown robot is a configuration error

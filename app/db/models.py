@@ -8,6 +8,7 @@ tool and base frame they were measured with.
 from __future__ import annotations
 
 from datetime import datetime
+from uuid import uuid4
 
 from sqlalchemy import (
     Boolean,
@@ -18,10 +19,16 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    Uuid,
 )
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
-from app.db.base import Base, UTCDateTime, utcnow
+from app.db.base import Base, SafeJSON, UTCDateTime, utcnow
+
+AUDIT_PAYLOAD_MAX_BYTES = 64 * 1024
+"""An audit request or response longer than this (JSON text, UTF-8) is shrunk to it, its
+large members stored as their digests (size and SHA-256): batches are audited as summaries,
+so only an absurd request gets there."""
 
 
 class ApiKey(Base):
@@ -192,8 +199,12 @@ class AuditEntry(Base):
     route: Mapped[str] = mapped_column(String(100))
     outcome: Mapped[str] = mapped_column(String(20))
     code: Mapped[str | None] = mapped_column(String(40))
-    request: Mapped[dict] = mapped_column()
-    response: Mapped[dict] = mapped_column()
+    request: Mapped[dict] = mapped_column(SafeJSON(AUDIT_PAYLOAD_MAX_BYTES))
+    response: Mapped[dict] = mapped_column(SafeJSON(AUDIT_PAYLOAD_MAX_BYTES))
+    # written by the process that answered, so a replayed spool entry is stored once
+    uuid: Mapped[str] = mapped_column(
+        Uuid(as_uuid=False), unique=True, index=True, default=lambda: uuid4().hex
+    )
 
 
 class ErrorModelRow(Base):

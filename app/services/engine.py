@@ -49,6 +49,7 @@ from app.kinematics import poses
 from app.pcs.nc import NcBudgetError, NcLimitError, check_deadline
 from app.services import pcs as pcs_service
 from app.services import robots as robot_service
+from app.services.audit.batch import DETAIL_MAX_POSES, BatchAudit
 from app.services.kinematics import kinematic_model
 from app.services.models import ModelCache, loaded_model, staleness
 from app.services.pcs_settings import PcsSettings, settings_of
@@ -309,9 +310,11 @@ class CompensationEngine:
         model_id: int | None,
         who: str | None,
         role: str | None,
+        audit: bool = True,
     ) -> tuple[Prepared, list[dict[str, Any] | ProblemError]]:
         """Many requests with one model: per item the answer or its ProblemError, in order
-        (an error preparing the model raises it for the whole batch); audited once."""
+        (an error preparing the model raises it for the whole batch); audited once, by
+        :meth:`audit_batch` (``audit=False``: the caller calls it, with the bodies)."""
         prep = self.prepare(db, robot_id, model_id, role=role)
         answers = solver.solve_batch(prep.plan, [p for p, _ in items], [h for _, h in items])
         warnings = prep.warnings()
@@ -323,25 +326,41 @@ class CompensationEngine:
                 if warnings:
                     a["warnings"] = warnings
                 out.append(a)
-        refused = sum(isinstance(a, ProblemError) for a in out)
-        self.audit.record(
-            robot_id=robot_id,
-            model_id=prep.model_id,
-            api_key_name=who,
-            route=AUDIT_BATCH,
-            outcome="ok" if refused == 0 else "partial",
-            code=None,
-            request={"poses": len(items), "model_id": model_id},
-            response={
-                "results": [
-                    {"index": i, "error": {"status": a.status, "code": a.code, "detail": a.detail}}
-                    if isinstance(a, ProblemError)
-                    else {"index": i, "result": a}
-                    for i, a in enumerate(out)
-                ]
-            },
-        )
+        if audit:
+            self.audit_batch(robot_id, prep, out, model_id=model_id, who=who)
         return prep, out
+
+    def audit_batch(
+        self,
+        robot_id: int,
+        prep: Prepared,
+        out: Sequence[dict[str, Any] | ProblemError],
+        *,
+        model_id: int | None,
+        who: str | None,
+        request_body: bytes | None = None,
+        response_body: bytes | None = None,
+    ) -> BatchAudit:
+        """The batch's audit entry: a bounded summary (app.services.audit.batch: counts by
+        code, run-length outcomes, the SHA-256 of the bodies as received and sent; the
+        answers themselves for a short batch); ``items`` is what a rate limit charges."""
+        results = [
+            {"index": i, "error": {"status": a.status, "code": a.code, "detail": a.detail}}
+            if isinstance(a, ProblemError)
+            else {"index": i, "result": a}
+            for i, a in enumerate(out[: DETAIL_MAX_POSES + 1])
+        ]
+        return self.audit.record_batch(
+            robot_id=robot_id,
+            api_key_name=who,
+            codes=[(a.code or "error") if isinstance(a, ProblemError) else None for a in out],
+            model_id=prep.model_id,
+            requested_model_id=model_id,
+            request_body=request_body,
+            response_body=response_body,
+            results=results,
+            route=AUDIT_BATCH,
+        )
 
     # ------------------------------------------------------------------ 840D
 

@@ -363,9 +363,9 @@ def _entry(i: int, **extra: object) -> dict:
     )
 
 
-def test_audit_spool_keeps_entries_through_an_outage(app, database_url) -> None:
+def test_audit_spool_keeps_entries_through_an_outage(app, database_url, tmp_path) -> None:
     dead = create_engine(DEAD_DB)
-    spool = AuditSpool(make_sessionmaker(dead))
+    spool = AuditSpool(make_sessionmaker(dead), directory=tmp_path)
     for i in range(1200):  # more than two batches
         spool.record(**_entry(i))
     assert spool.flush() == 0 and spool.pending == 1200 and spool.failures == 1
@@ -378,8 +378,8 @@ def test_audit_spool_keeps_entries_through_an_outage(app, database_url) -> None:
     assert [g["i"] for g in got] == list(range(1200))  # all of them, in order
 
 
-def test_audit_spool_one_bad_entry_does_not_block_the_log(app) -> None:
-    spool = AuditSpool(app.state.sessionmaker)
+def test_audit_spool_one_bad_entry_does_not_block_the_log(app, tmp_path) -> None:
+    spool = AuditSpool(app.state.sessionmaker, directory=tmp_path)
     spool.record(**_entry(0))
     bad = _entry(1)
     bad["route"] = None  # NOT NULL: the database refuses this one entry

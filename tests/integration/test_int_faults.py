@@ -5,6 +5,8 @@
   /compensate and the 840D exchange keep answering from the cached active model, settings and
   key, a write gets 503 with a
   reason, and every audit entry queued during the outage reaches the database once it is back.
+- the audit spool through an outage: the service stopped (SIGTERM) and killed (SIGKILL) while
+  the database is down; after restarts every answer is in the audit log exactly once.
 - the training worker killed mid-training: the job is failed with a reason, nothing of it is
   stored, and the next job runs.
 - the service killed (SIGKILL) mid-upload: after a restart the campaign has no points or all.
@@ -34,7 +36,7 @@ import pytest
 from sqlalchemy import create_engine, text
 
 from app.db.migrate import upgrade
-from app.devserver import free_port, server_process
+from app.devserver import free_port, server_process, stop_process
 from app.pcs import rparams
 from app.pcs.angles import kuka_pose_to_nc
 from tests.api.test_api_compensate import _pose_at
@@ -242,6 +244,99 @@ def test_postgres_stopped_while_serving(private_pg: PrivatePostgres, tmp_path: P
             ).status_code
             == 201
         )
+
+
+# --- the audit spool: shut down and killed during an outage ---------------------------------
+
+
+def _answer_in_outage(srv: Server, key: str, path: str, n: int) -> None:
+    with _client(srv, key) as hmi:
+        for _ in range(n):
+            r = hmi.post(path, json={"pose": POSE, "joints_hint": HINT})
+            assert r.status_code == 200, r.text
+
+
+def _audit_rows(url: str) -> tuple[int, int, int]:
+    """(rows, distinct uuids, rows of the hmi key) of the audit log."""
+    engine = create_engine(url)
+    try:
+        with engine.connect() as conn:
+            total, distinct = conn.execute(
+                text("SELECT COUNT(*), COUNT(DISTINCT uuid) FROM audit_log")
+            ).one()
+            hmi = conn.execute(
+                text("SELECT COUNT(*) FROM audit_log WHERE api_key_name = 'hmi-1'")
+            ).scalar_one()
+    finally:
+        engine.dispose()
+    return int(total), int(distinct), int(hmi)
+
+
+def _wait_audit_total(c: httpx.Client, want: int, srv: Server) -> None:
+    deadline, total = time.monotonic() + 30, -1
+    while time.monotonic() < deadline:
+        with contextlib.suppress(httpx.HTTPError, ValueError, KeyError):
+            total = _audit_total(c)
+            if total >= want:
+                break
+        time.sleep(0.25)
+    assert total == want, f"audit entries: {total} of {want}\n{srv.log()}"
+
+
+def test_audit_survives_shutdown_and_kill_during_an_outage(
+    private_pg: PrivatePostgres, tmp_path: Path
+) -> None:
+    """Answers given while the database is down are in the spool before they leave: a
+    SIGTERM leaves them there (and says so), a SIGKILL loses none; the next start replays
+    them, each exactly once."""
+    url = private_pg.create_database("spool")
+    env = {"ROBOPCS_KEY_CACHE_TTL_S": "0.5"}  # the outage outlasts the caches
+    n_term, n_kill = 40, 60
+    spool_dir = tmp_path / "data" / "audit-spool"  # the servers share tmp_path/data
+    with running_server(url, tmp_path, **env) as (proc, srv):
+        admin = _client(srv)
+        robot, m = _trained_idw(admin)
+        assert admin.post(f"/api/v1/models/{m['id']}/activate").status_code == 200
+        key = admin.post("/api/v1/api-keys", json={"name": "hmi-1", "role": "hmi"}).json()["key"]
+        comp = f"/api/v1/robots/{robot['id']}/compensate"
+        _answer_in_outage(srv, key, comp, 1)  # database up: key and model cached
+        _wait_audit_total(admin, 1, srv)
+        private_pg.stop()
+        time.sleep(1.0)  # past the key and active-model cache lifetimes
+        _answer_in_outage(srv, key, comp, n_term)
+        stop_process(proc)  # SIGTERM: a clean shutdown, the database still down
+        log = srv.log()
+        assert f"{n_term} left in {spool_dir}" in log, log
+    assert _audit_rows_when_up(private_pg, url) == (1, 1, 1)
+
+    with running_server(url, tmp_path, **env) as (proc, srv):  # replays the first's spool
+        admin = _client(srv)
+        _wait_audit_total(admin, 1 + n_term, srv)
+        _answer_in_outage(srv, key, comp, 1)
+        _wait_audit_total(admin, 1 + n_term + 1, srv)
+        private_pg.stop()
+        time.sleep(1.0)
+        _answer_in_outage(srv, key, comp, n_kill)
+        with _client(srv, key) as hmi:
+            r = hmi.post(f"{comp}/batch", json={"poses": [POSE, POSE]})
+            assert r.status_code == 200, r.text
+        os.killpg(proc.pid, signal.SIGKILL)  # right after the last answer: no shutdown
+        proc.wait(timeout=10)
+    private_pg.start()
+
+    want = 1 + n_term + 1 + n_kill + 1
+    with running_server(url, tmp_path, **env) as (_proc, srv):
+        admin = _client(srv)
+        _wait_audit_total(admin, want, srv)
+        time.sleep(1.5)  # three more flush passes: nothing arrives twice
+        assert _audit_total(admin) == want
+    assert _audit_rows(url) == (want, want, want)
+    assert sorted(p.name for p in spool_dir.iterdir()) == []  # all replayed, all removed
+
+
+def _audit_rows_when_up(pg: PrivatePostgres, url: str) -> tuple[int, int, int]:
+    pg.start()
+    return _audit_rows(url)
 
 
 # --- the worker killed mid-training ----------------------------------------------------------

@@ -6,7 +6,7 @@ import logging
 from datetime import UTC, datetime
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Request, Response
+from fastapi import APIRouter, Depends, Query, Request, Response
 from pydantic import BaseModel
 from sqlalchemy import delete, func, select
 
@@ -63,19 +63,29 @@ def _json(model: BaseModel) -> Response:
     )
 
 
+async def _raw_body(request: Request) -> bytes:
+    """The request body as received (already read and kept by FastAPI: no second read)."""
+    return await request.body()
+
+
 @router.post(
     "/robots/{robot_id}/compensate/batch", response_model=BatchOut, responses={429: RESPONSE_429}
 )
 def compensate_batch(
-    robot_id: PathId, body: BatchRequest, request: Request, db: SessionDep, who: HmiDep
+    robot_id: PathId,
+    body: BatchRequest,
+    request: Request,
+    db: SessionDep,
+    who: HmiDep,
+    raw_body: Annotated[bytes, Depends(_raw_body)],
 ) -> Response:
     """One result per item, in order, each solved in its own configuration (an item is a
     pose or ``{pose, joints_hint?, status?, turn?}``); a refused item gets an error entry,
     not a guess."""
     engine: CompensationEngine = request.app.state.compensation
     items = [(it.as_list(), _hint(it)) for it in body.poses]
-    _, answers = engine.compensate_batch(
-        db, robot_id, items, model_id=body.model_id, who=who.name, role=who.role
+    prep, answers = engine.compensate_batch(
+        db, robot_id, items, model_id=body.model_id, who=who.name, role=who.role, audit=False
     )
     results = [
         BatchItem(index=i, error=BatchError(status=a.status, code=a.code, detail=a.detail))
@@ -83,7 +93,18 @@ def compensate_batch(
         else BatchItem(index=i, result=CompensateOut.model_validate(a))
         for i, a in enumerate(answers)
     ]
-    return _json(BatchOut(results=results))
+    response = _json(BatchOut(results=results))
+    # audited as a summary with the digests of the bodies as received and as sent
+    engine.audit_batch(
+        robot_id,
+        prep,
+        answers,
+        model_id=body.model_id,
+        who=who.name,
+        request_body=raw_body,
+        response_body=bytes(response.body),
+    )
+    return response
 
 
 @router.get("/audit", response_model=AuditPage)
