@@ -555,10 +555,10 @@ class ErrorModel(ABC):
         (3,) mm. The /compensate hot path: no shape checks, both inputs required."""
         return self._predict_inputs(self._one_input(joints_deg, nominal_xyz_mm))[0]
 
-    def compiled_joint_predictor(self) -> tuple[NDArray[Any], ...] | None:
-        """Arrays of a compiled joint-space predictor the /compensate fixed point can run
-        inside one compiled loop (``app.compensation.kernels.fixed_point_kriging``), or None
-        (the default: the loop calls :meth:`predict_one`)."""
+    def compiled_joint_predictor(self) -> kernels.JointPredictor | None:
+        """The arrays of a compiled joint-space error model the /compensate fixed point can
+        run inside one compiled loop (``app.compensation.kernels.fixed_point_joints``), or
+        None (the default: the loop calls :meth:`predict_one`)."""
         return None
 
     def extrapolation_distance_one(

@@ -67,6 +67,7 @@ from numpy.typing import ArrayLike, NDArray
 from app.compensation import kernels
 from app.compensation.base import ErrorModel, ModelParamError, Param, choice_param
 from app.compensation.idw import IDWModel
+from app.compensation.kernels import JointPredictor
 from app.compensation.kinematic import KINEMATIC_PARAMS, _bool_param, _NeedsKinematics
 from app.compensation.kriging import KrigingModel
 from app.kinematics.dh import RobotKinematics
@@ -207,6 +208,18 @@ class HybridErrorModel(_NeedsKinematics):
             if len(rows):
                 out[rows] += self._residual_at(model, X[rows])
         return out
+
+    def compiled_joint_predictor(self) -> JointPredictor | None:
+        """Identified kinematics + the residual's dual form, when there is one joint-space
+        kriging residual (per-region residuals and IDW take the general loop)."""
+        assert self.identified is not None
+        if len(self.residuals) != 1 or not isinstance(self.residual, KrigingModel):
+            return None
+        if self.residual.input_space != "joints":
+            return None
+        return JointPredictor.of(
+            self._XT_train, self.residual.dual_form(), self.identified.compiled_parts()
+        )
 
     def _residual_at(self, model: ErrorModel, X: NDArray[np.float64]) -> NDArray[np.float64]:
         assert self.identified is not None

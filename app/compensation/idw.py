@@ -1,7 +1,8 @@
 """Inverse distance weighting over the k nearest training samples (Shepard's method).
 
-``e(x) = sum_i w_i e_i / sum_i w_i`` with ``w_i = 1 / d_i^p`` over the k nearest samples
-(``scipy.spatial.cKDTree``) in the model's input space; a query at a training sample
+``e(x) = sum_i w_i e_i / sum_i w_i`` with ``w_i = 1 / d_i^p`` over the k nearest samples in
+the model's input space (a compiled brute-force pass for the few queries of /compensate, a
+``scipy.spatial.cKDTree`` for many); a query at a training sample
 (d = 0) returns that sample's error exactly (duplicates: their mean).
 
 Parameters: ``input`` (joints | xyz | auto, default joints), ``neighbours`` (k, default 8,
@@ -18,8 +19,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from app.compensation import kernels
 from app.compensation.base import ErrorModel, Param, float_param, int_param
 from app.kinematics.dh import RobotKinematics
+
+_COMPILED_MAX_QUERIES = 32
+"""Up to this many queries go through the compiled brute-force pass
+(:func:`app.compensation.kernels.idw_predict`), more through the kd-tree."""
 
 
 class IDWModel(ErrorModel):
@@ -43,15 +49,22 @@ class IDWModel(ErrorModel):
         self._knn: cKDTree | None = None
 
     def _fit_inputs(self, X: NDArray[np.float64], errors_mm: NDArray[np.float64]) -> None:
-        self._values = np.array(errors_mm, dtype=float)
+        self._values = np.ascontiguousarray(errors_mm, dtype=float)
         self._knn = cKDTree(X)
         self.diagnostics["neighbours"] = min(self.params["neighbours"], len(X))
         self.diagnostics["power"] = self.params["power"]
 
     def _predict_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        k = min(self.params["neighbours"], len(self._values))
+        if len(X) <= _COMPILED_MAX_QUERIES:
+            # The fixed point's one query: a compiled pass over the samples costs less than
+            # a kd-tree query's Python overhead (same weights; ties at the k-th neighbour
+            # may pick another of the equally near samples).
+            return kernels.idw_predict(
+                self._XT_train, self._values, np.ascontiguousarray(X), k, self.params["power"]
+            )
         if self._knn is None:
             self._knn = cKDTree(self._X_train)
-        k = min(self.params["neighbours"], len(self._values))
         d, idx = self._knn.query(X, k=k)
         d = d.reshape(len(X), k)
         idx = idx.reshape(len(X), k)
@@ -69,5 +82,5 @@ class IDWModel(ErrorModel):
         return {"values": self._values}, {}
 
     def _restore(self, arrays: Mapping[str, NDArray[Any]], meta: Mapping[str, Any]) -> None:
-        self._values = arrays["values"]
+        self._values = np.ascontiguousarray(arrays["values"], dtype=float)
         self._knn = None

@@ -12,12 +12,13 @@ predictions in mm.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from app.kinematics import ik_kernels
+from app.kinematics import fk_kernels, ik_kernels
 
 KIND_CODES = {"spherical": 0, "exponential": 1, "gaussian": 2}
 """Variogram kinds as the kernels number them (``app.compensation.variogram.correlation``)."""
@@ -151,6 +152,69 @@ def nearest_distance(XT_train: NDArray[np.float64], X: NDArray[np.float64]) -> N
     return out
 
 
+@njit(cache=True)
+def _k_nearest(h: NDArray[np.float64], bd: NDArray[np.float64], bi: NDArray[np.int64]) -> None:
+    """The len(bd) smallest of h into bd (ascending) with their indices bi; among equal
+    distances the first sample comes first. Insertion into the short sorted list: k is
+    small (IDW's neighbours), so this beats a partition of all n."""
+    k = bd.shape[0]
+    for j in range(k):
+        bd[j] = math.inf
+        bi[j] = -1
+    for i in range(h.shape[0]):
+        v = h[i]
+        if v < bd[k - 1]:  # False for NaN: a NaN distance is never a neighbour
+            j = k - 1
+            while j > 0 and bd[j - 1] > v:
+                bd[j] = bd[j - 1]
+                bi[j] = bi[j - 1]
+                j -= 1
+            bd[j] = v
+            bi[j] = i
+
+
+@njit(cache=True)
+def idw_predict(
+    XT_train: NDArray[np.float64],
+    values: NDArray[np.float64],
+    X: NDArray[np.float64],
+    k: int,
+    power: float,
+) -> NDArray[np.float64]:
+    """Shepard interpolation (m, a) at queries X (m, d) over the k nearest samples (columns
+    of XT_train (d, n), values (n, a)): weights (d_min / d_i)^p normalised (1/d_i^p up to a
+    per-row factor, which cannot overflow for tiny d); a query at a sample (d_min = 0) gets
+    the mean of the values at distance 0 among the k. A query with no finite distance gets
+    NaN. The same arithmetic as ``IDWModel`` with scipy's cKDTree, which it replaces for
+    a few queries (the fixed point's)."""
+    n, a = values.shape
+    k = min(k, n)
+    out = np.empty((X.shape[0], a))
+    h = np.empty(n)
+    bd = np.empty(k)
+    bi = np.empty(k, dtype=np.int64)
+    for r in range(X.shape[0]):
+        _sample_distances(XT_train, X[r], h)
+        _k_nearest(h, bd, bi)
+        for c in range(a):
+            out[r, c] = 0.0
+        if bi[0] < 0:
+            for c in range(a):
+                out[r, c] = math.nan
+            continue
+        total, at_sample = 0.0, bd[0] == 0.0
+        for j in range(k):
+            if bi[j] < 0:
+                break
+            w = (1.0 if bd[j] == 0.0 else 0.0) if at_sample else (bd[0] / bd[j]) ** power
+            total += w
+            for c in range(a):
+                out[r, c] += w * values[bi[j], c]
+        for c in range(a):
+            out[r, c] /= total
+    return out
+
+
 @njit(cache=True, fastmath=_FAST)
 def _argnearest(
     XT_train: NDArray[np.float64], x: NDArray[np.float64], h: NDArray[np.float64]
@@ -209,13 +273,94 @@ def elm_predict(
 
 
 FP_OK, FP_NOT_CONVERGED, FP_UNCERTAIN = 0, 1, 2
-"""Statuses of :func:`fixed_point_kriging`: answered; no convergence in ``max_iter``; an IK
+"""Statuses of :func:`fixed_point_joints`: answered; no convergence in ``max_iter``; an IK
 step the compiled closed form cannot certify or a near-singular configuration (the caller's
 general loop then answers or refuses)."""
 
 
+_F64 = NDArray[np.float64]
+KrigingParts = tuple[_F64, NDArray[np.int64], _F64, _F64, _F64]
+"""``(XK, kinds, inv_len, a_rho, a_mu)``: a dual-form kriging predictor (``_kriging_row``)."""
+KinematicParts = tuple[_F64, _F64, _F64, _F64, _F64, _F64]
+"""``(dh_a, base_a, tool_a, dh_b, base_b, tool_b)``: identified minus nominal TCP position."""
+
+
+class JointPredictor(NamedTuple):
+    """The arrays of :func:`fixed_point_joints`'s error model (``ErrorModel.
+    compiled_joint_predictor``), in its argument order after ``q0``."""
+
+    XT_train: NDArray[np.float64]
+    """(6, n) the model's training joints as columns: the extrapolation distance."""
+    XK: NDArray[np.float64]
+    """(6, m) the kriging samples (m = 0: no kriging part)."""
+    kinds: NDArray[np.int64]
+    inv_len: NDArray[np.float64]
+    a_rho: NDArray[np.float64]
+    a_mu: NDArray[np.float64]
+    dh_a: NDArray[np.float64]
+    """Identified ``fk_kernels.dh_table`` rows, base_T_0 and tool (the kinematic part)."""
+    base_a: NDArray[np.float64]
+    tool_a: NDArray[np.float64]
+    dh_b: NDArray[np.float64]
+    """Nominal rows, base_T_0 and tool."""
+    base_b: NDArray[np.float64]
+    tool_b: NDArray[np.float64]
+    use_kin: bool
+
+    @classmethod
+    def of(
+        cls,
+        XT_train: NDArray[np.float64],
+        kriging: KrigingParts | None = None,
+        kinematics: KinematicParts | None = None,
+    ) -> JointPredictor:
+        """From the parts a model has (either may be absent)."""
+        if kriging is None:  # no samples: the kriging sum is a_mu = 0
+            k0 = np.zeros(3, dtype=np.int64)
+            kriging = (np.empty((6, 0)), k0, np.ones(3), np.empty((3, 0)), np.zeros(3))
+        use_kin = kinematics is not None
+        if kinematics is None:  # unused placeholders of the right types
+            kinematics = (np.empty((0, 6)), np.eye(4), np.eye(4), np.empty((0, 6)), np.eye(4),
+                          np.eye(4))  # fmt: skip
+        XK, kinds, inv_len, a_rho, a_mu = kriging
+        dh_a, base_a, tool_a, dh_b, base_b, tool_b = kinematics
+        return cls(XT_train, XK, kinds, inv_len, a_rho, a_mu, dh_a, base_a, tool_a, dh_b,
+                   base_b, tool_b, use_kin)  # fmt: skip
+
+
 @njit(cache=True)
-def fixed_point_kriging(
+def _joint_error(
+    q: NDArray[np.float64],
+    XK: NDArray[np.float64],
+    kinds: NDArray[np.int64],
+    inv_len: NDArray[np.float64],
+    a_rho: NDArray[np.float64],
+    a_mu: NDArray[np.float64],
+    dh_a: NDArray[np.float64],
+    base_a: NDArray[np.float64],
+    tool_a: NDArray[np.float64],
+    dh_b: NDArray[np.float64],
+    base_b: NDArray[np.float64],
+    tool_b: NDArray[np.float64],
+    use_kin: bool,
+    hk: NDArray[np.float64],
+    L: NDArray[np.float64],
+    tb: NDArray[np.float64],
+    ta: NDArray[np.float64],
+    e: NDArray[np.float64],
+) -> None:
+    """e (3,) = the kriging sum at q (nothing when XK has no samples) + identified FK
+    (``dh_a``) - nominal FK (``dh_b``) when ``use_kin``; the rest are scratch arrays."""
+    _kriging_row(XK, q, kinds, inv_len, a_rho, a_mu, hk, e)
+    if use_kin:
+        fk_kernels._tcp_row(dh_a, base_a, tool_a, q, L, ta)
+        fk_kernels._tcp_row(dh_b, base_b, tool_b, q, L, tb)
+        for j in range(3):
+            e[j] += ta[j] - tb[j]
+
+
+@njit(cache=True)
+def fixed_point_joints(
     K: NDArray[np.float64],
     CH: NDArray[np.float64],
     F: NDArray[np.float64],
@@ -224,29 +369,44 @@ def fixed_point_kriging(
     p: NDArray[np.float64],
     q0: NDArray[np.float64],
     XT_train: NDArray[np.float64],
+    XK: NDArray[np.float64],
     kinds: NDArray[np.int64],
     inv_len: NDArray[np.float64],
     a_rho: NDArray[np.float64],
     a_mu: NDArray[np.float64],
+    dh_a: NDArray[np.float64],
+    base_a: NDArray[np.float64],
+    tool_a: NDArray[np.float64],
+    dh_b: NDArray[np.float64],
+    base_b: NDArray[np.float64],
+    tool_b: NDArray[np.float64],
+    use_kin: bool,
     tol_mm: float,
     max_iter: int,
     max_move_deg: float,
     refine_tol_mm: float,
     sin_tol: float,
 ) -> tuple[int, NDArray, NDArray, NDArray, int, float, float]:
-    """The /compensate fixed point ``c + e(q(c)) = p`` for a joint-space kriging model, in
-    one compiled call: the loop of ``app.compensation.solver.solve_one`` (same
-    iterates, same stopping rule) with each IK step by ``ik_kernels.solve_near_fixed`` from
-    the previous joints (T's orientation, its constants ``F``, ``tool``; start ``q0`` = IK
-    of ``p``).
+    """The /compensate fixed point ``c + e(q(c)) = p`` for a joint-space model in one
+    compiled call: the loop of ``app.compensation.solver.solve_one`` (same iterates, same
+    stopping rule) with each IK step by ``ik_kernels.solve_near_fixed`` from the previous
+    joints (T's orientation, its constants ``F``, ``tool``; start ``q0`` = IK of ``p``).
+
+    The error model is a sum of two optional parts (``JointPredictor``): the dual-form
+    kriging over the samples XK (d, n) (kriging itself, or a hybrid's residual; no
+    samples: zero) and, when ``use_kin``, the identified (``dh_a``, ``base_a``,
+    ``tool_a``) minus the nominal (``*_b``) TCP position (kinematic, hybrid).
 
     Returns (status, c (3,) the command, q (6,) its joints, e (3,) the last predicted error,
-    iterations, last step (mm), distance of q to the nearest training sample (deg)).
+    iterations, last step (mm), distance of q to the nearest training sample, a column of
+    XT_train (deg)).
     """
     c = p.copy()
     q = q0.copy()
     e = np.empty(3)
-    h = np.empty(XT_train.shape[1])
+    hk = np.empty(XK.shape[1])
+    L = fk_kernels._last_row_scratch()
+    ta, tb = np.empty(3), np.empty(3)
     step = math.inf
     it = 0
     converged = False
@@ -258,7 +418,10 @@ def fixed_point_kriging(
             )
             if status != ik_kernels.OK or meas < sin_tol:
                 return FP_UNCERTAIN, c, q, e, it, step, math.inf
-        _kriging_row(XT_train, q, kinds, inv_len, a_rho, a_mu, h, e)
+        _joint_error(
+            q, XK, kinds, inv_len, a_rho, a_mu, dh_a, base_a, tool_a, dh_b, base_b, tool_b,
+            use_kin, hk, L, tb, ta, e,
+        )  # fmt: skip
         s2 = 0.0
         for j in range(3):
             cj = p[j] - e[j]
@@ -275,7 +438,29 @@ def fixed_point_kriging(
     )
     if status != ik_kernels.OK or meas < sin_tol:
         return FP_UNCERTAIN, c, q, e, it, step, math.inf
-    return FP_OK, c, q, e, it, step, _nearest(XT_train, q, h)
+    return FP_OK, c, q, e, it, step, _nearest(XT_train, q, np.empty(XT_train.shape[1]))
+
+
+def run_fixed_point(
+    ik_consts: tuple[_F64, _F64, _F64, _F64, _F64],
+    p: _F64,
+    q0: _F64,
+    pred: JointPredictor,
+    tol_mm: float,
+    max_iter: int,
+    max_move_deg: float,
+    refine_tol_mm: float,
+    sin_tol: float,
+) -> tuple[int, _F64, _F64, _F64, int, float, float]:
+    """:func:`fixed_point_joints` with the IK constants ``(K, CH, F, T, tool)``
+    (``FixedOrientationIK.compiled``) and the model's :class:`JointPredictor` by name."""
+    K, CH, F, T, tool = ik_consts
+    out: tuple[int, _F64, _F64, _F64, int, float, float] = fixed_point_joints(
+        K, CH, F, T, tool, p, q0, pred.XT_train, pred.XK, pred.kinds, pred.inv_len,
+        pred.a_rho, pred.a_mu, pred.dh_a, pred.base_a, pred.tool_a, pred.dh_b, pred.base_b,
+        pred.tool_b, pred.use_kin, tol_mm, max_iter, max_move_deg, refine_tol_mm, sin_tol,
+    )  # fmt: skip
+    return out
 
 
 # ---------------------------------------------------------------------------- branch choice

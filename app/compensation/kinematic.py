@@ -60,6 +60,7 @@ from app.compensation.base import (
     choice_param,
     float_param,
 )
+from app.compensation.kernels import JointPredictor, KinematicParts
 from app.kinematics import fk_kernels
 from app.kinematics.dh import DHJoint, RobotKinematics, fk_dh
 
@@ -181,7 +182,20 @@ class IdentifiedKinematics:
 
     def error(self, joints_deg: ArrayLike) -> NDArray[np.float64]:
         """Predicted error (m, 3) mm in {B}: identified FK - nominal FK."""
-        return self.identified_xyz(joints_deg) - self.nominal_xyz(joints_deg)
+        q = np.asarray(joints_deg, dtype=float)
+        flat = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
+        dh_a, base_a, tool_a, dh_b, base_b, tool_b = self.compiled_parts()
+        e = fk_kernels.tcp_position_difference(dh_a, base_a, tool_a, dh_b, base_b, tool_b, flat)
+        return e.reshape(*q.shape[:-1], 3)
+
+    def compiled_parts(self) -> KinematicParts:
+        """``(dh_a, base_a, tool_a, dh_b, base_b, tool_b)`` of :meth:`error` for the compiled
+        fixed point (``app.compensation.kernels.JointPredictor``): identified, then nominal."""
+        dh_nominal, dh_identified = self._dh_tables
+        return (
+            dh_identified, self.identified.base_T_0, self.identified_tool,
+            dh_nominal, self.nominal.base_T_0, self.nominal_tool,
+        )  # fmt: skip
 
     def to_arrays(self) -> dict[str, NDArray[np.float64]]:
         out = {f"nominal_{k}": v for k, v in robot_to_arrays(self.nominal).items()}
@@ -340,6 +354,10 @@ class KinematicErrorModel(_NeedsKinematics):
     def _predict_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
         assert self.identified is not None
         return self.identified.error(X)
+
+    def compiled_joint_predictor(self) -> JointPredictor | None:
+        assert self.identified is not None
+        return JointPredictor.of(self._XT_train, kinematics=self.identified.compiled_parts())
 
     def _state(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
         assert self.identified is not None

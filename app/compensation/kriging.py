@@ -382,11 +382,15 @@ class KrigingModel(ErrorModel):
             self._a_mu,
         )
 
-    def compiled_joint_predictor(self) -> tuple[NDArray[Any], ...] | None:
-        """``(XT_train, kinds, inv_len, a_rho, a_mu)`` of the dual form for joint input
-        (samples as columns of XT_train)."""
+    def compiled_joint_predictor(self) -> kernels.JointPredictor | None:
+        """The dual form for joint input (samples as columns of XT_train)."""
         if self.input_space != "joints":
             return None
+        return kernels.JointPredictor.of(self._XT_train, self.dual_form())
+
+    def dual_form(self) -> kernels.KrigingParts:
+        """``(XT_train, kinds, inv_len, a_rho, a_mu)``: prediction per axis a = ``a_mu[a] +
+        sum_i rho_a(|x - XT_train[:, i]| * inv_len[a]) * a_rho[a, i]`` (input-space units)."""
         return self._XT_train, self._kind_codes, self._inv_len, self._a_rho, self._a_mu
 
     # ------------------------------------------------------------------ state

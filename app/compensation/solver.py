@@ -23,8 +23,9 @@ For a desired frame ``TD`` (of the controller's default tool ``T0``, position ``
    ``|c_{k+1} - c_k| < TOL_MM`` (its residual is that step times the model's contraction,
    smaller still); answer ``c_{k+1}`` with the joints ``q(c_{k+1})``. Models whose input is
    the nominal xyz iterate without IK (the error depends on ``c`` alone); joint-space
-   kriging runs the loop in one compiled call (:func:`app.compensation.kernels.
-   fixed_point_kriging`, tested equal to the Python loop).
+   kriging, kinematic and hybrid (one kriging residual) models run the loop in one compiled
+   call (:func:`app.compensation.kernels.fixed_point_joints`, tested equal to the Python
+   loop).
 4. **Guards**: the answer's configuration must be one the route's training samples contain
    (``configuration_not_trained``), its joints within the model's data (``extrapolation``,
    the model's own distance and threshold) and the correction ``c - p`` within the model's
@@ -475,14 +476,14 @@ def _fixed_point_compiled(
     rt: SolverRoute, ik: FixedOrientationIK, p: NDArray[np.float64], q: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int, float] | None:
     """:func:`_fixed_point` and the extrapolation distance in one compiled call where the
-    model and the robot allow it (joint-space kriging on exact Pieper rows); None otherwise
-    or when an IK step needs the general path (which then answers or refuses)."""
+    model and the robot allow it (a ``compiled_joint_predictor`` on exact Pieper rows); None
+    otherwise or when an IK step needs the general path (which then answers or refuses)."""
     predictor = rt.model.compiled_joint_predictor()
     consts = ik.compiled
     if predictor is None or consts is None:
         return None
-    status, c, q, e, iterations, step, dist = comp_kernels.fixed_point_kriging(
-        *consts, p, q, *predictor, TOL_MM, MAX_ITER, NEAR_MAX_MOVE_DEG, REFINE_TOL_MM, ik.sin_tol
+    status, c, q, e, iterations, step, dist = comp_kernels.run_fixed_point(
+        consts, p, q, predictor, TOL_MM, MAX_ITER, NEAR_MAX_MOVE_DEG, REFINE_TOL_MM, ik.sin_tol
     )
     if status == comp_kernels.FP_NOT_CONVERGED:
         raise _not_converged(step)

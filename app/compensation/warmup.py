@@ -65,5 +65,14 @@ def _warm_up() -> float:
     comp_kernels.nearest_distance(X.T.copy(), X)
     comp_kernels.elm_predict(X[:, :3], np.zeros(3), np.ones(3), np.ones((3, 2)), np.ones(2),
                              np.ones((2, 3)), 0)  # fmt: skip
-    fk_kernels.tcp_positions(fk_kernels.dh_table(preset.kinematics), np.eye(4), tool, q[None])
+    dh = fk_kernels.dh_table(preset.kinematics)
+    fk_kernels.tcp_positions(dh, np.eye(4), tool, q[None])
+    fk_kernels.tcp_position_difference(dh, np.eye(4), tool, dh, np.eye(4), tool, q[None])
+    comp_kernels.idw_predict(X.T.copy(), np.zeros((2, 3)), X, 2, 2.0)
+    consts = FixedOrientationIK(kin, T, tool).compiled
+    if consts is not None:
+        kin_parts = (dh, np.eye(4), tool, dh, np.eye(4), tool)
+        predictor = comp_kernels.JointPredictor.of(XT, kinematics=kin_parts)
+        comp_kernels.run_fixed_point(consts, T[:3, 3].copy(), q, predictor, 1e-3, 2, 5.0, 1e-9,
+                                     1e-10)  # fmt: skip
     return time.perf_counter() - t

@@ -844,13 +844,17 @@ class FixedOrientationIK:
         self._F = kernels.fixed_orientation(self._consts[0], self.T, _tool4(self.tool))
 
     @property
-    def compiled(self) -> tuple[NDArray[np.float64], ...] | None:
+    def compiled(
+        self,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+               NDArray[np.float64]] | None:  # fmt: skip
         """``(K, CH, F, T, tool)`` for :func:`app.kinematics.ik_kernels.solve_near_fixed`
         (compiled loops that re-solve this orientation themselves), or None off exact Pieper
         rows."""
         if self._consts is None:
             return None
-        return (*self._consts, self._F, self.T, _tool4(self.tool))
+        K, CH = self._consts
+        return K, CH, self._F, self.T, _tool4(self.tool)
 
     def solve_near(self, position_mm: ArrayLike, seed_joints_deg: ArrayLike) -> NDArray[np.float64]:
         """Joints (6,) deg for this orientation at ``position_mm`` (3,), configuration

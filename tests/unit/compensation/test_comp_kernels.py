@@ -82,3 +82,39 @@ def test_elm_predict_equals_hidden_layer_product(activation):
     want = hidden_layer((X - mean) / scale, alpha, b, activation) @ beta
     got = kernels.elm_predict(X, mean, scale, alpha, b, beta, kernels.ACTIVATION_CODES[activation])
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(beta).sum())
+
+
+def _idw_reference(X_train, values, X, k, power):
+    """IDW over cKDTree's k nearest, as IDWModel computes it for many queries."""
+    d, idx = cKDTree(X_train).query(X, k=k)
+    d, idx = d.reshape(len(X), k), idx.reshape(len(X), k)
+    exact = d == 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = (d[:, :1] / d) ** power
+    w = np.where(exact[:, :1], exact.astype(float), w)
+    w /= w.sum(axis=1, keepdims=True)
+    return np.einsum("mk,mkj->mj", w, values[idx])
+
+
+@pytest.mark.parametrize(("k", "power"), [(1, 2.0), (8, 2.0), (8, 0.5), (20, 3.0), (600, 2.0)])
+def test_idw_predict_equals_kdtree_shepard(k, power):
+    """Queries at samples (exact: the sample's value), near and far; k above n is clipped."""
+    rng = np.random.default_rng(5)
+    X_train = rng.uniform(-90.0, 90.0, (500, 6))
+    values = rng.normal(size=(500, 3))
+    X = np.vstack([X_train[:4], X_train[4:8] + 1e-6, rng.uniform(-150.0, 150.0, (30, 6))])
+    kk = min(k, len(X_train))
+    got = kernels.idw_predict(X_train.T.copy(), values, X, k, power)
+    np.testing.assert_allclose(got, _idw_reference(X_train, values, X, kk, power), rtol=1e-12,
+                               atol=1e-13)  # fmt: skip
+    np.testing.assert_array_equal(got[:4], values[:4])
+
+
+def test_idw_predict_duplicates_average_and_nan_query():
+    """Two samples at the query: their mean; a NaN query: NaN (no neighbour)."""
+    X_train = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
+    values = np.array([[1.0], [3.0], [10.0], [20.0]])
+    got = kernels.idw_predict(X_train.T.copy(), values, np.array([[0.0, 0.0], [np.nan, 0.0]]),
+                              3, 2.0)  # fmt: skip
+    assert got[0, 0] == 2.0
+    assert np.isnan(got[1, 0])

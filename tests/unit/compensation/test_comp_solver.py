@@ -38,7 +38,7 @@ def _prepared(kind: str, scale: float = 1.0) -> Plan:
     rng = np.random.default_rng(1)
     q = CENTRE + rng.uniform(-15.0, 15.0, (300, 6))
     xyz = fk_dh(ROBOT, q, T0)[:, :3, 3]
-    model = create_model(kind, {}).fit(q, xyz, _errors(q, scale))
+    model = create_model(kind, {}, kinematics=(ROBOT, T0)).fit(q, xyz, _errors(q, scale))
     return Plan.build(
         kin=KIN, T0=T0, model=model, campaign_tool_T=T0, model_id=1, correction_limit_mm=None
     )
@@ -65,12 +65,13 @@ def test_every_answer_solves_the_fixed_point_and_its_joints_reach_the_command(ki
 
 
 @pytest.mark.parametrize("scale", [1.0, 8.0])
-def test_compiled_loop_equals_the_general_loop(scale):
-    """Joint-space kriging runs the fixed point in one compiled call; the general Python
-    loop (predict_one + solve_near per iteration) gives the same iterates, with corrections
-    of about a millimetre and of several (whose first IK step leaves the seed's branch
-    continuation and takes the seeded solve)."""
-    prep = _prepared("kriging", scale)
+@pytest.mark.parametrize("kind", ["kriging", "kinematic", "hybrid"])
+def test_compiled_loop_equals_the_general_loop(kind, scale):
+    """Joint-space kriging, kinematic and hybrid models run the fixed point in one compiled
+    call; the general Python loop (predict_one + solve_near per iteration) gives the same
+    iterates, with corrections of about a millimetre and of several (whose first IK step
+    leaves the seed's branch continuation and takes the seeded solve)."""
+    prep = _prepared(kind, scale)
     rt = prep.routes[0]
     compiled = 0
     for pose in _queries():

@@ -42,3 +42,19 @@ def test_tcp_positions_equal_fk_dh(random_configs, name, perturb):
     want = fk_dh(robot, Q, tool)[:, :3, 3]
     got = fk_kernels.tcp_positions(fk_kernels.dh_table(robot), robot.base_T_0, tool, Q)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", PRESET_NAMES)
+def test_tcp_position_difference_equals_two_fk_dh(random_configs, name):
+    """Identified (perturbed DH, base and tool) minus nominal, as two fk_dh calls give it."""
+    preset = PRESETS[name]
+    nominal, identified = preset.kinematics, _perturbed(preset.kinematics, 4)
+    tool_n = poses.pose_to_matrix(preset.default_tool)
+    tool_i = poses.pose_to_matrix(np.add(preset.default_tool, [0.3, -0.2, 0.5, 0.0, 0.0, 0.0]))
+    Q = random_configs(nominal, 200, seed=10)
+    want = fk_dh(identified, Q, tool_i)[:, :3, 3] - fk_dh(nominal, Q, tool_n)[:, :3, 3]
+    got = fk_kernels.tcp_position_difference(
+        fk_kernels.dh_table(identified), identified.base_T_0, tool_i,
+        fk_kernels.dh_table(nominal), nominal.base_T_0, tool_n, Q,
+    )  # fmt: skip
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
