@@ -365,6 +365,8 @@ class ErrorModel(ABC):
     training_max_error_mm: float
     input_space: str | None
     """The input space in use ("joints" or "xyz"; the choice when params["input"] is auto)."""
+    _joint_predictor: kernels.JointPredictor | None
+    _joint_predictor_built: bool
 
     def __init__(
         self,
@@ -558,7 +560,14 @@ class ErrorModel(ABC):
     def compiled_joint_predictor(self) -> kernels.JointPredictor | None:
         """The arrays of a compiled joint-space error model the /compensate fixed point can
         run inside one compiled loop (``app.compensation.kernels.fixed_point_joints``), or
-        None (the default: the loop calls :meth:`predict_one`)."""
+        None (the loop then calls :meth:`predict_one`). Built once per fit, on first use."""
+        if not self._joint_predictor_built:
+            self._joint_predictor = self._build_joint_predictor()
+            self._joint_predictor_built = True
+        return self._joint_predictor
+
+    def _build_joint_predictor(self) -> kernels.JointPredictor | None:
+        """:meth:`compiled_joint_predictor` of the fitted model; None by default."""
         return None
 
     def extrapolation_distance_one(
@@ -572,6 +581,9 @@ class ErrorModel(ABC):
         """The training inputs (n, d), kept also as columns (d, n) for the compiled loops."""
         self._X_train = np.ascontiguousarray(X, dtype=float)
         self._XT_train = np.ascontiguousarray(self._X_train.T)
+        # a new fit or a restore: the compiled predictor is rebuilt from it on first use
+        self._joint_predictor = None
+        self._joint_predictor_built = False
 
     def _one_input(
         self, joints_deg: NDArray[np.float64], nominal_xyz_mm: NDArray[np.float64]

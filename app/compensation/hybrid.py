@@ -209,7 +209,7 @@ class HybridErrorModel(_NeedsKinematics):
                 out[rows] += self._residual_at(model, X[rows])
         return out
 
-    def compiled_joint_predictor(self) -> JointPredictor | None:
+    def _build_joint_predictor(self) -> JointPredictor | None:
         """Identified kinematics + the residual's dual form, when there is one joint-space
         kriging residual (per-region residuals and IDW take the general loop)."""
         assert self.identified is not None

@@ -355,7 +355,7 @@ class KinematicErrorModel(_NeedsKinematics):
         assert self.identified is not None
         return self.identified.error(X)
 
-    def compiled_joint_predictor(self) -> JointPredictor | None:
+    def _build_joint_predictor(self) -> JointPredictor | None:
         assert self.identified is not None
         return JointPredictor.of(self._XT_train, kinematics=self.identified.compiled_parts())
 

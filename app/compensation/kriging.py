@@ -382,7 +382,7 @@ class KrigingModel(ErrorModel):
             self._a_mu,
         )
 
-    def compiled_joint_predictor(self) -> kernels.JointPredictor | None:
+    def _build_joint_predictor(self) -> kernels.JointPredictor | None:
         """The dual form for joint input (samples as columns of XT_train)."""
         if self.input_space != "joints":
             return None
