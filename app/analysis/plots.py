@@ -7,21 +7,19 @@ a web server's worker threads. Units are in every axis label (mm, mm^2, deg).
 
 from __future__ import annotations
 
+import functools
 import io
 import textwrap
 from collections.abc import Mapping, Sequence
+from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
-import matplotlib
-
-matplotlib.use("Agg")  # no display on the service host; before anything imports pyplot
-
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from scipy.spatial.distance import pdist
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from app.analysis.semivariogram import SemivariogramResult
     from app.analysis.tcp_uncertainty import TcpUncertaintyResult
 
@@ -36,8 +34,28 @@ def variance_label(value: float, scale: float) -> str:
     return f"{value:.3g} mm²"
 
 
+@functools.cache
+def _matplotlib() -> ModuleType:
+    """matplotlib with the Agg backend, imported on the first picture: it is a large share of
+    the service's start-up, and only the report and picture routes draw."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # no display on the service host; before anything imports pyplot
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure
+
+    return matplotlib
+
+
+def _new_figure(**kwargs: Any) -> Figure:
+    """A :class:`matplotlib.figure.Figure` on its own Agg canvas (no pyplot state)."""
+    mpl = _matplotlib()
+    fig = mpl.figure.Figure(**kwargs)
+    mpl.backends.backend_agg.FigureCanvasAgg(fig)
+    return fig
+
+
 def _png(fig: Figure, dpi: int = 110) -> bytes:
-    FigureCanvasAgg(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
@@ -45,7 +63,7 @@ def _png(fig: Figure, dpi: int = 110) -> bytes:
 
 def semivariogram_figure_png(result: SemivariogramResult, title: str | None = None) -> bytes:
     """Empirical semivariogram points (marker area ~ pair count) and the fitted model."""
-    fig = Figure(figsize=(6.4, 4.2), layout="constrained")
+    fig = _new_figure(figsize=(6.4, 4.2), layout="constrained")
     ax = fig.add_subplot()
     ok = result.counts > 0
     colour = AXIS_COLOURS.get(result.axis, "k")
@@ -98,7 +116,7 @@ def tcp_uncertainty_figure_png(result: TcpUncertaintyResult, *, max_points: int 
     rng = np.random.default_rng(0)
     pick = rng.choice(len(h), size=min(max_points, len(h)), replace=False)
     centres = result.bin_centres_deg
-    fig = Figure(figsize=(3.6 * len(levels) + 0.6, 8.4), layout="constrained")
+    fig = _new_figure(figsize=(3.6 * len(levels) + 0.6, 8.4), layout="constrained")
     axes = fig.subplots(3, len(levels), squeeze=False, sharex=True)
     for c, lv in enumerate(levels):
         for k, name in enumerate(("x", "y", "z")):
@@ -148,7 +166,7 @@ def tcp_uncertainty_figure_png(result: TcpUncertaintyResult, *, max_points: int 
 def residual_histogram_png(report: Mapping[str, Any]) -> bytes:
     """Histogram of the cross-validated residuals |predicted - measured| (mm), or of the
     error norms before/after compensation when the report has no CV residuals."""
-    fig = Figure(figsize=(6.4, 3.8), layout="constrained")
+    fig = _new_figure(figsize=(6.4, 3.8), layout="constrained")
     ax = fig.add_subplot()
     cv = report.get("cv_histogram")
     if cv is not None:
@@ -176,7 +194,7 @@ def before_after_png(report: Mapping[str, Any]) -> bytes:
     rows = table["rows"]
     x = np.arange(len(regions))
     width = 0.8 / max(len(rows), 1)
-    fig = Figure(figsize=(max(6.4, 1.6 * len(regions) + 2), 4.0), layout="constrained")
+    fig = _new_figure(figsize=(max(6.4, 1.6 * len(regions) + 2), 4.0), layout="constrained")
     ax = fig.add_subplot()
     for r, row in enumerate(rows):
         mean = np.array([np.nan if c is None else c["mean_mm"] for c in row["cells"]])
@@ -205,7 +223,7 @@ def error_vectors_png(report: Mapping[str, Any], *, method: str = "Uncompensated
     vec = report["error_vectors"]
     p = np.asarray(vec["nominal_xyz_mm"], dtype=float).reshape(-1, 3)
     e = np.asarray(vec["errors_mm"][method], dtype=float).reshape(-1, 3)
-    fig = Figure(figsize=(6.8, 5.6), layout="constrained")
+    fig = _new_figure(figsize=(6.8, 5.6), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     if len(p):
         mag = np.linalg.norm(e, axis=1)
@@ -223,8 +241,8 @@ def error_vectors_png(report: Mapping[str, Any], *, method: str = "Uncompensated
             colors=cmap(norm_mag),
             linewidth=0.8,
         )
-        sm = matplotlib.cm.ScalarMappable(
-            norm=matplotlib.colors.Normalize(0, float(mag.max())), cmap=cmap
+        sm = _matplotlib().cm.ScalarMappable(
+            norm=_matplotlib().colors.Normalize(0, float(mag.max())), cmap=cmap
         )
         fig.colorbar(sm, ax=ax, shrink=0.6, label=f"|e| {method} (mm)")
         ax.set_title(f"Error vectors ({method}), arrows ×{scale:.3g}", fontsize=10)
@@ -244,7 +262,7 @@ def axis_heatmaps_png(report: Mapping[str, Any], *, method: str = "Uncompensated
     names = ("x", "y", "z")
     plane = vec.get("plane") or ["x", "y"]
     u, v = names.index(plane[0]), names.index(plane[1])
-    fig = Figure(figsize=(13.5, 4.2), layout="constrained")
+    fig = _new_figure(figsize=(13.5, 4.2), layout="constrained")
     fig.get_layout_engine().set(wspace=0.08)  # room between a colorbar and the next panel
     axes = fig.subplots(1, 3, squeeze=False)[0]
     for k, name in enumerate(names):

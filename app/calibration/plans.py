@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import qmc
 
 
 def latin_hypercube_box(
@@ -23,5 +22,9 @@ def latin_hypercube_box(
         raise ValueError("n must be >= 1")
     if np.any(s < 0):
         raise ValueError("box sizes must be >= 0")
+    # scipy.stats is imported here, not at module level: it is a large share of a service
+    # start, and only a sampling plan needs it
+    from scipy.stats import qmc
+
     unit = qmc.LatinHypercube(d=3, optimization="random-cd", rng=seed).random(n)
     return c - s / 2.0 + unit * s
