@@ -78,6 +78,14 @@ class Settings(BaseSettings):
     rate_limit_burst: int = Field(
         default=200, ge=1, description="token-bucket capacity: requests a key may send at once"
     )
+    rate_limit_batch_items_per_token: int = Field(
+        default=50,
+        ge=1,
+        le=1_000_000,
+        description="a /compensate/batch of n poses takes ceil(n / this) tokens of the key's "
+        "rate limit (one token is about one single /compensate's service time); charged once "
+        "the batch is answered, below zero if need be",
+    )
     key_cache_ttl_s: float = Field(
         default=30.0,
         gt=0,

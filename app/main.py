@@ -142,6 +142,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         burst=settings.rate_limit_burst,
         redis_url=settings.rate_limit_redis_url,
         namespace=settings.job_namespace,
+        batch_items_per_token=settings.rate_limit_batch_items_per_token,
     )
     if settings.cors_origins:  # CORS is off unless origins are configured
         app.add_middleware(

@@ -5,6 +5,13 @@ controller's HMI calls in a loop, and a runaway loop on one cell must not starve
 Each key gets a bucket of ``burst`` tokens refilled at ``rate_per_s``; a request takes one
 token or is answered 429 (problem+json) with ``Retry-After`` (whole seconds, rounded up).
 
+A batch counts its items: a route sets ``request.state.rate_limit_items`` (n poses), and once
+it has answered, the key is charged ``ceil(n / batch_items_per_token) - 1`` more tokens (the
+one it was let in with is the first). The charge may take the bucket below zero: the batch is
+answered whole (it was admitted), and the key waits for the refill before its next request.
+A token is about one single /compensate's service time, so ``batch_items_per_token`` (50 by
+default) makes a batch cost roughly what its frames cost the server.
+
 Without Redis the limiter is **in process**: with several replicas (or uvicorn workers) each
 one counts its own requests, so a key may send up to ``replicas x rate_per_s`` in total. With
 ``ROBOPCS_RATE_LIMIT_REDIS_URL`` set, :class:`SharedLimiter` counts in Redis with the ``limits``
@@ -75,19 +82,33 @@ class TokenBuckets:
         self._buckets: OrderedDict[str, tuple[float, float]] = OrderedDict()  # tokens, at
 
     def take(self, key: str) -> Decision:
+        """One token for a request: allowed while the bucket holds at least one."""
         now = self._clock()
         with self._lock:
-            tokens, at = self._buckets.pop(key, (float(self.burst), now))
-            tokens = min(float(self.burst), tokens + (now - at) * self.rate_per_s)
+            tokens = self._refilled(key, now)
             if tokens >= 1.0:
                 tokens -= 1.0
                 decision = Decision(True, 0.0, int(tokens))
             else:
                 decision = Decision(False, (1.0 - tokens) / self.rate_per_s, 0)
-            self._buckets[key] = (tokens, now)
-            while len(self._buckets) > self.max_keys:
-                self._buckets.popitem(last=False)
+            self._store(key, tokens, now)
         return decision
+
+    def charge(self, key: str, tokens: float) -> None:
+        """Take ``tokens`` more from an admitted request (a batch's items), below zero if
+        need be: the key's next request waits until the bucket is back above one."""
+        now = self._clock()
+        with self._lock:
+            self._store(key, self._refilled(key, now) - tokens, now)
+
+    def _refilled(self, key: str, now: float) -> float:
+        tokens, at = self._buckets.pop(key, (float(self.burst), now))
+        return min(float(self.burst), tokens + (now - at) * self.rate_per_s)
+
+    def _store(self, key: str, tokens: float, now: float) -> None:
+        self._buckets[key] = (tokens, now)
+        while len(self._buckets) > self.max_keys:
+            self._buckets.popitem(last=False)
 
 
 REDIS_RETRY_S = 5.0
@@ -141,13 +162,43 @@ class SharedLimiter:
             return self.fallback.take(key)
         return Decision(False, max(0.0, stats.reset_time - time.time()), 0)
 
+    async def charge(self, key: str, tokens: float) -> None:
+        """:meth:`TokenBuckets.charge` in Redis: a moving window cannot go below empty, so
+        the charge is capped at what the window has left (it then refuses until entries
+        expire)."""
+        cost = math.ceil(tokens)
+        if cost <= 0:
+            return
+        if time.monotonic() < self._skip_until:
+            self.fallback.charge(key, tokens)
+            return
+        try:
+            stats = await self.limiter.get_window_stats(self.item, key)
+            if stats.remaining > 0:
+                await self.limiter.hit(self.item, key, cost=min(cost, stats.remaining))
+        except Exception as exc:  # as in take: never fail an answered request on Redis
+            self._skip_until = time.monotonic() + REDIS_RETRY_S
+            log.warning("rate limit: Redis unavailable (%s) while charging a batch",
+                        type(exc).__name__)  # fmt: skip
+            self.fallback.charge(key, tokens)
+
+
+ITEMS_STATE = "rate_limit_items"
+"""``request.state`` attribute a batch route sets to its item count (see the module doc)."""
+
 
 class RateLimitMiddleware:
     """429 problem+json once a key's bucket is empty, on the limited paths only."""
 
-    def __init__(self, app: ASGIApp, buckets: TokenBuckets | SharedLimiter) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        buckets: TokenBuckets | SharedLimiter,
+        batch_items_per_token: int = 50,
+    ) -> None:
         self.app = app
         self.buckets = buckets
+        self.batch_items_per_token = batch_items_per_token
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or not LIMITED_PATHS.match(scope.get("path", "")):
@@ -164,6 +215,13 @@ class RateLimitMiddleware:
             decision = await self.buckets.take(digest)
         if decision.allowed:
             await self.app(scope, receive, send)
+            items = (scope.get("state") or {}).get(ITEMS_STATE)
+            if isinstance(items, int) and items > self.batch_items_per_token:
+                extra = math.ceil(items / self.batch_items_per_token) - 1
+                if isinstance(self.buckets, TokenBuckets):
+                    self.buckets.charge(digest, extra)
+                else:
+                    await self.buckets.charge(digest, extra)
             return
         retry = max(1, math.ceil(decision.retry_after_s))
         response = problem_response(
@@ -198,6 +256,7 @@ def install(
     burst: int,
     redis_url: str | None = None,
     namespace: str = "robopcs",
+    batch_items_per_token: int = 50,
 ) -> TokenBuckets | SharedLimiter | None:
     """Add the middleware (nothing when ``rate_per_s`` is 0): counted in Redis when
     ``redis_url`` is given, else in process. The limited routes declare
@@ -209,6 +268,8 @@ def install(
     buckets: TokenBuckets | SharedLimiter = local
     if redis_url:
         buckets = SharedLimiter(redis_url, rate_per_s, burst, namespace=namespace, fallback=local)
-    app.add_middleware(RateLimitMiddleware, buckets=buckets)
+    app.add_middleware(
+        RateLimitMiddleware, buckets=buckets, batch_items_per_token=batch_items_per_token
+    )
     app.state.rate_limits = buckets
     return buckets

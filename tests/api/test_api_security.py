@@ -445,3 +445,61 @@ def test_rate_limit_falls_back_to_the_process_when_redis_is_down(make_client) ->
     body = {"pose": {"x": 1500, "y": 0, "z": 1500, "a": 0, "b": 90, "c": 0}}
     codes = [c.post(url, json=body, headers=hmi).status_code for _ in range(3)]
     assert codes[:2] == [422, 422] and codes[2] == 429  # answered, and still limited
+
+
+def test_token_bucket_charge_goes_below_zero_and_refills() -> None:
+    now = [0.0]
+    b = TokenBuckets(rate_per_s=2.0, burst=4, clock=lambda: now[0])
+    assert b.take("k").allowed  # 3 left
+    b.charge("k", 9.0)  # -6: admitted batch, the key now owes
+    d = b.take("k")
+    assert not d.allowed and d.retry_after_s == pytest.approx(3.5)  # (1 - -6) / 2
+    now[0] = 3.5
+    assert b.take("k").allowed
+    assert not b.take("k").allowed
+
+
+def test_a_batch_takes_a_token_per_batch_items_per_token(make_client) -> None:
+    """A batch of n poses costs ceil(n / 10) tokens here: admitted whole, then the key
+    waits; a batch within one token's items costs what a single request does."""
+    c = make_client(rate_limit_per_s=0.5, rate_limit_burst=5, rate_limit_batch_items_per_token=10)
+    robot = make_robot(c)
+    hmi = _key(c, "hmi-batch", "hmi")["key"]
+    url = f"/api/v1/robots/{robot['id']}/compensate"
+    pose = {"x": 1500, "y": 0, "z": 1500, "a": 0, "b": 90, "c": 0}
+    h = {"X-API-Key": hmi}
+    r = c.post(f"{url}/batch", json={"poses": [pose] * 10}, headers=h)  # 1 token: 4 left
+    assert r.status_code != 429, r.text
+    r = c.post(f"{url}/batch", json={"poses": [pose] * 31}, headers=h)  # 4 tokens: 0 left
+    assert r.status_code != 429, r.text
+    r = c.post(url, json={"pose": pose}, headers=h)
+    assert_problem(r, 429, "rate limit")
+    assert int(r.headers["Retry-After"]) == 2  # one token at 0.5/s
+
+
+def test_shared_limiter_charges_a_batch_in_redis() -> None:
+    """In Redis the charge takes what the window has left: the next request is refused."""
+    import asyncio
+    import os
+
+    import redis
+
+    from app.api.ratelimit import SharedLimiter
+
+    url = os.environ.get("ROBOPCS_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
+    namespace = f"robopcs-test-charge-{secrets.token_hex(4)}"
+    limiter = SharedLimiter(url, 0.1, 5, namespace=namespace, fallback=TokenBuckets(0.1, 5))
+
+    async def run() -> list[bool]:
+        first = (await limiter.take("k")).allowed
+        await limiter.charge("k", 9.0)  # capped at the 4 left
+        return [first, (await limiter.take("k")).allowed, (await limiter.take("other")).allowed]
+
+    try:
+        assert asyncio.run(run()) == [True, False, True]
+        assert limiter.fallback._buckets == {}  # Redis answered: nothing counted in process
+    finally:
+        client = redis.Redis.from_url(url)
+        for key in client.scan_iter(f"{namespace}:*"):
+            client.delete(key)
+        client.close()

@@ -11,7 +11,7 @@ from pydantic import BaseModel
 from sqlalchemy import delete, func, select
 
 from app.api.deps import AdminDep, EngineerDep, HmiDep, PathId, QueryId, SessionDep
-from app.api.ratelimit import RESPONSE_429
+from app.api.ratelimit import ITEMS_STATE, RESPONSE_429
 from app.compensation.hints import Hint
 from app.db.base import utcnow
 from app.db.models import AuditEntry
@@ -83,6 +83,7 @@ def compensate_batch(
     pose or ``{pose, joints_hint?, status?, turn?}``); a refused item gets an error entry,
     not a guess."""
     engine: CompensationEngine = request.app.state.compensation
+    setattr(request.state, ITEMS_STATE, len(body.poses))  # the rate limit counts items
     items = [(it.as_list(), _hint(it)) for it in body.poses]
     prep, answers = engine.compensate_batch(
         db, robot_id, items, model_id=body.model_id, who=who.name, role=who.role, audit=False
