@@ -49,7 +49,7 @@ from app.kinematics import poses
 from app.pcs.nc import NcBudgetError, NcLimitError, check_deadline
 from app.services import pcs as pcs_service
 from app.services import robots as robot_service
-from app.services.audit.batch import DETAIL_MAX_POSES, BatchAudit
+from app.services.audit.batch import DETAIL_MAX_POSES, BatchAudit, drill_norms
 from app.services.kinematics import kinematic_model
 from app.services.models import ModelCache, loaded_model, staleness
 from app.services.pcs_settings import PcsSettings, settings_of
@@ -359,6 +359,7 @@ class CompensationEngine:
             request_body=request_body,
             response_body=response_body,
             results=results,
+            norms=drill_norms([a for a in out if not isinstance(a, ProblemError)]),
             route=AUDIT_BATCH,
         )
 

@@ -17,7 +17,6 @@ from collections import OrderedDict
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -33,7 +32,7 @@ from app.analysis.report import (
 from app.compensation.crossval import CVResult, cross_validate_model
 from app.db.models import ActiveModel, AuditEntry, Campaign, ErrorModelRow
 from app.errors import ProblemError
-from app.kinematics import poses
+from app.services.audit.batch import desired_positions, drill_norms, merge_norms, norm_stats
 from app.services.campaigns import campaign_arrays
 from app.services.models import get_model_row
 from app.services.training import CV_FOLDS, build_model, training_set
@@ -41,18 +40,6 @@ from app.services.training import CV_FOLDS, build_model, training_set
 CV_DRILL_ROW = "Expected after compensation (CV residual)"
 MAX_AUDIT_ENTRIES = 20_000
 """Newest audit entries of a model a report reads (a drill run is a few hundred poses)."""
-
-
-def _norm_stats(norms: NDArray[np.float64]) -> dict[str, float | int] | None:
-    if norms.size == 0:
-        return None
-    return {
-        "n": int(norms.size),
-        "mean_mm": float(norms.mean()),
-        "min_mm": float(norms.min()),
-        "max_mm": float(norms.max()),
-        "rms_mm": float(np.sqrt(np.mean(norms**2))),
-    }
 
 
 def _cv_settings(row: ErrorModelRow) -> tuple[int, int]:
@@ -113,78 +100,73 @@ def _audit_entries(db: Session, model_id: int) -> list[AuditEntry]:
     return list(reversed(list(db.scalars(q))))
 
 
-def _desired_position(answer: dict[str, Any]) -> NDArray[np.float64]:
-    """p = c - correction, c the commanded position before Step 5's tool change
-    (command = T . tool_change, so T = command . tool_change^-1)."""
-    command = poses.pose_to_matrix([answer["pose"][k] for k in "xyzabc"])
-    change = answer.get("tool_change")
-    if change:
-        command = command @ poses.invert(poses.pose_to_matrix([change[k] for k in "xyzabc"]))
-    return command[:3, 3] - np.asarray(answer["correction"], dtype=float)
-
-
 def drill_run(
     entries: list[AuditEntry], cv_cells: dict[str, dict[str, Any] | None]
 ) -> dict[str, Any] | None:
     """Summary of a model's /compensate answers: per region (or ``all``) the error the model
     predicted for the uncompensated robot at each answered pose, the correction applied, and
-    the CV residual expected after compensation; refusals by code. None without answers."""
+    the CV residual expected after compensation; refusals by code. None without answers.
+
+    A batch entry carries its answers' norm sums (``norms``, app.services.audit.batch), so
+    every pose of every batch counts; the map of desired positions has the poses whose
+    answers the log keeps (single answers and short batches)."""
     if not entries:
         return None
-    desired, predicted, correction, shift, labels = [], [], [], [], []
+    sums: dict[str, dict[str, list[float]]] = {}
+    detailed: list[dict[str, Any]] = []
     refused: dict[str, int] = {}
 
-    def answered(a: dict[str, Any], p: NDArray[np.float64] | None = None) -> None:
-        predicted.append(a["predicted_error"])
-        correction.append(a["correction"])
-        p = _desired_position(a) if p is None else p
-        desired.append(p)
-        shift.append(np.array([a["pose"][k] for k in "xyz"], dtype=float) - p)
-        labels.append(a.get("region") or "all")
+    def refuse(code: str | None, count: int = 1) -> None:
+        refused[code or "error"] = refused.get(code or "error", 0) + count
 
     for entry in entries:
+        response = entry.response or {}
         if entry.route == "compensate":
             if entry.outcome == "ok":
-                pose = entry.request.get("pose", {})
-                answered(entry.response, np.array([pose.get(k, 0.0) for k in "xyz"], dtype=float))
+                detailed.append(response)
+                merge_norms(sums, drill_norms([response]))
             else:
-                code = entry.code or "error"
-                refused[code] = refused.get(code, 0) + 1
+                refuse(entry.code)
             continue
-        for item in entry.response.get("results", []):
-            if item.get("result") is not None:
-                answered(item["result"])
-            else:
-                code = (item.get("error") or {}).get("code") or "error"
-                refused[code] = refused.get(code, 0) + 1
-    columns = list(dict.fromkeys(labels))
+        items = response.get("results", [])
+        answers = [it["result"] for it in items if it.get("result") is not None]
+        detailed += answers
+        if "norms" in response:  # every pose of the batch, answered or refused
+            merge_norms(sums, response["norms"])
+            for code, count in (response.get("refused") or {}).items():
+                refuse(code, int(count))
+            continue
+        merge_norms(sums, drill_norms(answers))  # an entry written before the sums
+        for it in items:
+            if it.get("result") is None:
+                refuse((it.get("error") or {}).get("code"))
+    columns = [c for c in sums if c != "all"] or ["all"]
     if columns != ["all"]:
         columns.append("all")
-    lab = np.asarray(labels, dtype=object)
-    pred_n = np.linalg.norm(np.asarray(predicted, dtype=float).reshape(-1, 3), axis=1)
-    corr_n = np.linalg.norm(np.asarray(correction, dtype=float).reshape(-1, 3), axis=1)
-    shift_n = np.linalg.norm(np.asarray(shift, dtype=float).reshape(-1, 3), axis=1)
+    total: dict[str, list[float]] = {}
+    for by_norm in sums.values():
+        merge_norms({"all": total}, {"all": by_norm})
 
-    def cells(v: NDArray[np.float64]) -> list[dict[str, float | int] | None]:
-        return [_norm_stats(v if c == "all" else v[lab == c]) for c in columns]
+    def cells(name: str) -> list[dict[str, float | int] | None]:
+        return [norm_stats((total if c == "all" else sums[c]).get(name)) for c in columns]
 
     return {
         "audit_entries": len(entries),
         "first_at": entries[0].at.isoformat(),
         "last_at": entries[-1].at.isoformat(),
-        "answered": len(labels),
+        "answered": int(total["predicted"][0]) if total else 0,
         "refused": dict(sorted(refused.items())),
         "columns": columns,
         "rows": [
-            {"what": "Predicted error e(q) at the model's TCP", "cells": cells(pred_n)},
-            {"what": "Position correction c - p", "cells": cells(corr_n)},
+            {"what": "Predicted error e(q) at the model's TCP", "cells": cells("predicted")},
+            {"what": "Position correction c - p", "cells": cells("correction")},
             {
                 "what": "Command shift |command - desired| (with the Step 5 tool change)",
-                "cells": cells(shift_n),
+                "cells": cells("shift"),
             },
             {"what": CV_DRILL_ROW, "cells": [cv_cells.get(c) for c in columns]},
         ],
-        "desired_xyz_mm": np.asarray(desired, dtype=float).reshape(-1, 3)[:2000].tolist(),
+        "desired_xyz_mm": desired_positions(detailed[:2000]).tolist(),
         "note": "The audit log holds what the service answered, not where the drill landed: "
         "'before' is what the service corrected at each answered pose (the model's predicted "
         "error, and the whole command shift including a region's tool change), 'after' the "

@@ -283,6 +283,21 @@ def test_model_reports_per_campaign_per_region_and_drill_run(client) -> None:
     # batch entries carry no request pose: the desired position is rebuilt from the answer
     want = np.array([[p[k] for k in "xyz"] for p in poses])
     np.testing.assert_allclose(drill["desired_xyz_mm"], want, atol=1e-6)
+    # a batch longer than the audit keeps in detail counts by its norm sums
+    long = poses * 2  # 12 poses > DETAIL_MAX_POSES
+    r = client.post(
+        f"/api/v1/robots/{robot['id']}/compensate/batch", json={"poses": long, "model_id": m["id"]}
+    )
+    assert r.status_code == 200, r.text
+    answers += [it["result"] for it in r.json()["results"]]
+    drill = client.get(url).json()["drill_run"]
+    assert drill["answered"] == 18 and drill["refused"] == {}
+    pred = np.linalg.norm([a["predicted_error"] for a in answers], axis=1)
+    cell = drill["rows"][0]["cells"][0]
+    assert cell["n"] == 18 and cell["mean_mm"] == pytest.approx(pred.mean(), rel=1e-9)
+    assert cell["rms_mm"] == pytest.approx(np.sqrt(np.mean(pred**2)), rel=1e-9)
+    assert cell["min_mm"] == pytest.approx(pred.min(), rel=1e-12)
+    assert len(drill["desired_xyz_mm"]) == 6  # the map: poses whose answers the log keeps
 
     png = client.get(url, headers={"Accept": "image/png"})
     assert png.status_code == 200 and png.content.startswith(PNG_MAGIC)

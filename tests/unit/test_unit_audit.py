@@ -125,3 +125,43 @@ def test_batch_outcome_and_short_batches_keep_their_answers(codes: list, outcome
     canonical = json.dumps({"poses": [{"x": 1}]}, sort_keys=True, separators=(",", ":"))
     assert s.request["sha256"] == hashlib.sha256(canonical.encode()).hexdigest()
     assert len(codes) <= DETAIL_MAX_POSES
+
+
+def test_drill_norms_merge_into_the_statistics_of_all_answers() -> None:
+    """Sums per region merged over entries give the mean, RMS, min and max of every norm,
+    and a region's Step 5 tool change is undone to find the desired position."""
+    from app.services.audit.batch import answer_norms, drill_norms, merge_norms, norm_stats
+
+    rng = np.random.default_rng(7)
+
+    def answer(region: str | None, change: dict | None) -> dict:
+        values = [*rng.uniform(-900, 900, 3), *rng.uniform(-170, 170, 3)]
+        pose = dict(zip("xyzabc", values, strict=True))
+        out = {"pose": pose, "predicted_error": rng.normal(size=3).tolist(),
+               "correction": rng.normal(size=3).tolist()}  # fmt: skip
+        if region:
+            out["region"] = region
+        if change:
+            out["tool_change"] = change
+        return out
+
+    change = {"x": 1.0, "y": -2.0, "z": 3.0, "a": 0.5, "b": -0.2, "c": 0.1}
+    answers = [answer("r1", change) for _ in range(7)] + [answer("r2", None) for _ in range(5)]
+    sums: dict = {}
+    merge_norms(sums, drill_norms(answers[:4]))
+    merge_norms(sums, drill_norms(answers[4:]))
+    norms = answer_norms(answers)
+    for label, rows in (("r1", slice(0, 7)), ("r2", slice(7, 12))):
+        for k, name in enumerate(("predicted", "correction", "shift")):
+            v = norms[rows, k]
+            got = norm_stats(sums[label][name])
+            assert got is not None and got["n"] == len(v)
+            assert got["mean_mm"] == pytest.approx(v.mean(), rel=1e-12)
+            assert got["rms_mm"] == pytest.approx(np.sqrt(np.mean(v**2)), rel=1e-12)
+            assert (got["min_mm"], got["max_mm"]) == (v.min(), v.max())
+    np.testing.assert_allclose(norms[:, 1], np.linalg.norm([a["correction"] for a in answers],
+                                                           axis=1))  # fmt: skip
+    # without a tool change the command moved by the correction alone
+    np.testing.assert_allclose(norms[7:, 2], norms[7:, 1], rtol=1e-9)
+    assert not np.allclose(norms[:7, 2], norms[:7, 1])  # the tool change moved them more
+    assert norm_stats(None) is None

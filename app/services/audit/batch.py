@@ -11,6 +11,10 @@ A 100 000-pose batch answered in full would make a 47 MB audit row (and a 60 MB 
   ``runs_truncated``), and the SHA-256 and size of the response body as sent, so a client's
   copy of the answers can be checked against the log. Models are immutable: the answers can
   be recomputed from the request and the model.
+- ``response.norms``: for the model report's drill run, per region (``all`` for a global
+  model) the count, sum, sum of squares, min and max of three norms over the answered poses:
+  the predicted error, the correction and the command shift (:func:`drill_norms`), so that
+  the report's mean, RMS, min and max cover every pose of every batch;
 - a short batch (at most :data:`DETAIL_MAX_POSES` poses) also keeps its ``results`` as
   answered, like a single /compensate entry.
 
@@ -26,7 +30,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from app.db.base import json_safe
+from app.kinematics import poses
 
 DETAIL_MAX_POSES = 10
 """A batch of at most this many poses keeps each answer in its audit entry."""
@@ -75,6 +83,94 @@ def run_lengths(codes: Sequence[str | None], max_runs: int = MAX_RUNS) -> tuple[
     return runs, total - len(runs)
 
 
+DRILL_NORMS = ("predicted", "correction", "shift")
+"""The norms of :func:`drill_norms`, in order: |predicted error|, |c - p| and |command -
+desired| (with a region's Step 5 tool change), all mm."""
+
+
+def desired_positions(answers: Sequence[Mapping[str, Any]]) -> NDArray[np.float64]:
+    """The desired positions p (n, 3) mm of answers: c - correction, c the commanded position
+    before Step 5's tool change (command = T . tool_change, so T = command . tool_change^-1)."""
+    if not answers:
+        return np.zeros((0, 3))
+    command = poses.pose_to_matrix([[a["pose"][k] for k in "xyzabc"] for a in answers])
+    correction = np.array([a["correction"] for a in answers], dtype=float).reshape(-1, 3)
+    changes: dict[tuple[float, ...], list[int]] = {}
+    for i, a in enumerate(answers):
+        if a.get("tool_change"):
+            changes.setdefault(tuple(a["tool_change"][k] for k in "xyzabc"), []).append(i)
+    for change, rows in changes.items():  # one change per region: a few groups
+        command[rows] = command[rows] @ poses.invert(poses.pose_to_matrix(change))
+    return command[:, :3, 3] - correction
+
+
+def answer_norms(
+    answers: Sequence[Mapping[str, Any]], desired: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
+    """The :data:`DRILL_NORMS` (n, 3) of answers (mm); ``desired`` (n, 3) defaults to
+    :func:`desired_positions`."""
+    if not answers:
+        return np.zeros((0, 3))
+    p = desired_positions(answers) if desired is None else desired
+    command = np.array([[a["pose"][k] for k in "xyz"] for a in answers], dtype=float)
+    predicted = np.array([a["predicted_error"] for a in answers], dtype=float).reshape(-1, 3)
+    correction = np.array([a["correction"] for a in answers], dtype=float).reshape(-1, 3)
+    return np.stack(
+        [np.linalg.norm(v, axis=1) for v in (predicted, correction, command - p)], axis=1
+    )
+
+
+def drill_norms(answers: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, list[float]]]:
+    """``{region: {norm: [n, sum, sum of squares, min, max]}}`` over the answers (mm, mm²):
+    sums that merge across entries into a mean, RMS, min and max (:func:`merge_norms`)."""
+    norms = answer_norms(answers)
+    labels = np.array([str(a.get("region") or "all") for a in answers], dtype=object)
+    out: dict[str, dict[str, list[float]]] = {}
+    for label in dict.fromkeys(labels.tolist()):
+        v = norms[labels == label]
+        out[label] = {
+            name: [
+                len(col),
+                float(col.sum()),
+                float(col @ col),
+                float(col.min()),
+                float(col.max()),
+            ]
+            for name, col in zip(DRILL_NORMS, v.T, strict=True)
+        }
+    return out
+
+
+def merge_norms(into: dict[str, dict[str, list[float]]], more: Mapping[str, Any]) -> None:
+    """Add the :func:`drill_norms` sums ``more`` into ``into`` (per region and norm)."""
+    for label, cells in more.items():
+        mine = into.setdefault(str(label), {})
+        for name, c in cells.items():
+            m = mine.get(name)
+            if m is None:
+                mine[name] = [float(x) for x in c]
+            else:
+                m[0] += c[0]
+                m[1] += c[1]
+                m[2] += c[2]
+                m[3] = min(m[3], c[3])
+                m[4] = max(m[4], c[4])
+
+
+def norm_stats(c: Sequence[float] | None) -> dict[str, float | int] | None:
+    """``n``, ``mean_mm``, ``min_mm``, ``max_mm``, ``rms_mm`` of merged sums; None for none."""
+    if not c or c[0] == 0:
+        return None
+    n = int(c[0])
+    return {
+        "n": n,
+        "mean_mm": c[1] / n,
+        "min_mm": c[3],
+        "max_mm": c[4],
+        "rms_mm": float(np.sqrt(max(c[2], 0.0) / n)),
+    }
+
+
 def batch_audit(
     *,
     codes: Sequence[str | None],
@@ -83,6 +179,7 @@ def batch_audit(
     request_body: bytes | Mapping[str, Any] | None,
     response_body: bytes | Mapping[str, Any] | None,
     results: Sequence[Any] | None = None,
+    norms: Mapping[str, Any] | None = None,
 ) -> BatchAudit:
     """The audit of one batch answer.
 
@@ -91,7 +188,8 @@ def batch_audit(
     active one); ``request_body`` / ``response_body``: the bodies as received and sent
     (bytes; a JSON value is digested in canonical form); ``results``: the answers as the
     response lists them (dicts, or pydantic models dumped without their None fields), kept
-    when the batch has at most :data:`DETAIL_MAX_POSES` poses."""
+    when the batch has at most :data:`DETAIL_MAX_POSES` poses; ``norms``: the answers'
+    :func:`drill_norms`."""
     n = len(codes)
     refused: dict[str, int] = {}
     for code in codes:
@@ -108,6 +206,8 @@ def batch_audit(
         **({"runs_truncated": left_out} if left_out else {}),
         **body_digest(response_body),
     }
+    if norms is not None:
+        response["norms"] = dict(norms)
     if results is not None and n <= DETAIL_MAX_POSES:
         response["results"] = [
             r.model_dump(exclude_none=True) if hasattr(r, "model_dump") else r for r in results

@@ -262,6 +262,7 @@ class AuditSpool:
         request_body: bytes | Mapping[str, Any] | None,
         response_body: bytes | Mapping[str, Any] | None,
         results: Sequence[Any] | None = None,
+        norms: Mapping[str, Any] | None = None,
         route: str = "compensate/batch",
     ) -> BatchAudit:
         """Record a batch answer as its summary (:func:`~app.services.audit.batch.batch_audit`:
@@ -274,6 +275,7 @@ class AuditSpool:
             request_body=request_body,
             response_body=response_body,
             results=results,
+            norms=norms,
         )
         self.record(
             robot_id=robot_id,
