@@ -846,7 +846,9 @@ paths:
       tags:
       - operations
       summary: Health
-      description: '``status`` ok when the database answers; 503 (still JSON) when it does not.'
+      description: '``status`` ok when the database answers; 503 (still JSON) when it does not. Stale
+
+        active models are listed but do not make the service unready.'
       operationId: health
       responses:
         '200':
@@ -5756,6 +5758,14 @@ components:
           - type: string
           - type: 'null'
           title: Detail
+        stale_active_models:
+          items:
+            $ref: '#/components/schemas/StaleActive'
+          type: array
+          title: Stale Active Models
+          description: 'active models this process found stale when it last prepared them (they still
+            answer, with a warning; /compensate with an explicit model_id refuses them): re-train or activate
+            another model'
       type: object
       required:
       - status
@@ -7659,6 +7669,25 @@ components:
       - model
       - curve
       title: SemivariogramOut
+    StaleActive:
+      properties:
+        robot_id:
+          type: integer
+          title: Robot Id
+        model_id:
+          type: integer
+          title: Model Id
+        reasons:
+          items:
+            type: string
+          type: array
+          title: Reasons
+      type: object
+      required:
+      - robot_id
+      - model_id
+      - reasons
+      title: StaleActive
     Stats:
       properties:
         mean:

@@ -141,6 +141,16 @@ class CompensationEngine:
             return None
         return prep
 
+    def stale_active(self) -> list[tuple[int, int, tuple[str, ...]]]:
+        """``(robot_id, model_id, reasons)`` of each active model this process last prepared
+        (for a request naming no model) and found stale, by robot: what /health flags."""
+        last = list(self._last.items())  # a copy: requests may add entries meanwhile
+        return sorted(
+            (robot_id, prep.model_id, prep.stale)
+            for (robot_id, model_id), prep in last
+            if model_id is None and prep.stale
+        )
+
     def prepare(
         self, db: Session, robot_id: int, model_id: int | None, *, role: str | None = None
     ) -> Prepared:
@@ -163,6 +173,7 @@ class CompensationEngine:
         self, db: Session, robot_id: int, model_id: int | None, role: str | None
     ) -> Prepared:
         active = self.cache.active_model_id(db, robot_id)
+        named = model_id is not None  # an explicit id pins that model: stale is refused
         if model_id is None:
             if active is None:
                 robot_service.get_robot(db=db, robot_id=robot_id)  # 404 first
@@ -188,7 +199,7 @@ class CompensationEngine:
         row = db.get(ErrorModelRow, prep.model_id)
         prep.stale = tuple(staleness(db=db, row=row)) if row is not None else ()
         prep.checked_at = time.monotonic()
-        if prep.stale and model_id != active:
+        if prep.stale and named:
             raise ProblemError(
                 422,
                 f"model {model_id} is stale: {'; '.join(prep.stale)}",

@@ -103,3 +103,38 @@ def test_request_positions_are_bounded_like_every_input_pose(client) -> None:
     assert ["body", "pose", "x"] in [e["loc"] for e in body["errors"]]
     body = assert_problem(client.post(f"{url}/batch", json={"poses": [far]}), 422)
     assert ["body", "poses", 0, "x"] in [e["loc"] for e in body["errors"]]
+
+
+def test_a_stale_active_model_is_flagged_and_a_named_one_refused(client) -> None:
+    """A new base frame after training stales the model: the active one still answers, with
+    a warning and listed in /health; naming it explicitly is refused (stale_model)."""
+    robot = make_robot(client)
+    base = f"/api/v1/robots/{robot['id']}/base-frame"
+    r = client.post(base, json={"world_T_base": {"x": 1000, "y": 0, "z": 0}})
+    assert r.status_code == 201, r.text
+    cid, _ = _campaign_with_smooth_errors(client, robot["id"])  # measured in that frame
+    r = client.post(
+        "/api/v1/models", json={"robot_id": robot["id"], "kind": "idw", "campaign_ids": [cid]}
+    )
+    m = _wait(client, r.json()["id"])
+    assert m["status"] == "ready", m["error"]
+    assert client.post(f"/api/v1/models/{m['id']}/activate").status_code == 200
+    url = f"/api/v1/robots/{robot['id']}/compensate"
+    body = {"pose": _pose_at(CENTRE)}
+    fresh = client.post(url, json=body)
+    assert fresh.status_code == 200 and fresh.json()["warnings"] == [], fresh.text
+    assert client.get("/health").json()["stale_active_models"] == []
+
+    r = client.post(base, json={"world_T_base": {"x": 1001, "y": 0, "z": 0}})
+    assert r.status_code == 201, r.text
+    app = client.app
+    app.state.compensation.cache.active_ttl_s = 0.0  # re-read the staleness now
+    answer = client.post(url, json=body)
+    assert answer.status_code == 200, answer.text
+    assert any("stale" in w and "base frame" in w for w in answer.json()["warnings"])
+    flagged = client.get("/health").json()["stale_active_models"]
+    assert [(s["robot_id"], s["model_id"]) for s in flagged] == [(robot["id"], m["id"])]
+    assert "base frame" in flagged[0]["reasons"][0]
+    named = client.post(url, json={**body, "model_id": m["id"]})
+    assert_problem(named, 422, "stale")
+    assert named.json()["code"] == "stale_model"
