@@ -112,18 +112,30 @@ def smooth_campaign(  # type: ignore[no-untyped-def]
     return int(c.json()["id"])
 
 
-def trained_model(client, robot_id: int, campaign_id: int, kind: str = "idw") -> dict:  # type: ignore[no-untyped-def]
-    """Queue a model and wait (120 s at most) until it is ready or failed."""
+def wait_done(client, url: str, timeout_s: float = 120.0, poll_s: float = 0.2) -> dict:  # type: ignore[no-untyped-def]
+    """GET ``url`` (a model or a job, by a TestClient or an httpx.Client) until its status is
+    ready or failed; its body then, else an AssertionError after ``timeout_s``."""
     import time
 
+    deadline = time.monotonic() + timeout_s
+    while True:
+        body = client.get(url).json()
+        if body["status"] in ("ready", "failed"):
+            return dict(body)
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{url} still {body['status']} after {timeout_s} s")
+        time.sleep(poll_s)
+
+
+def wait_model(client, model_id: int, timeout_s: float = 120.0) -> dict:  # type: ignore[no-untyped-def]
+    """:func:`wait_done` of ``/api/v1/models/{model_id}``."""
+    return wait_done(client, f"/api/v1/models/{model_id}", timeout_s)
+
+
+def trained_model(client, robot_id: int, campaign_id: int, kind: str = "idw") -> dict:  # type: ignore[no-untyped-def]
+    """Queue a model and wait (120 s at most) until it is ready or failed."""
     r = client.post(
         "/api/v1/models", json={"robot_id": robot_id, "kind": kind, "campaign_ids": [campaign_id]}
     )
     assert r.status_code == 202, r.text
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        m = client.get(f"/api/v1/models/{r.json()['id']}").json()
-        if m["status"] in ("ready", "failed"):
-            return m
-        time.sleep(0.2)
-    raise AssertionError(f"model {r.json()['id']} still {m['status']}")
+    return wait_model(client, r.json()["id"])

@@ -5,7 +5,6 @@ the study for the job, numpy statistics of independently computed errors for the
 from __future__ import annotations
 
 import re
-import time
 
 import numpy as np
 import pytest
@@ -16,7 +15,7 @@ from app.db.models import ErrorModelRow
 from app.kinematics.dh import fk_dh
 from app.kinematics.poses import matrix_to_pose, pose_to_matrix
 from app.kinematics.presets import PRESETS
-from tests.helpers import KR500_TOOL, assert_problem, make_robot, reference_tcp
+from tests.helpers import KR500_TOOL, assert_problem, make_robot, reference_tcp, wait_done
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 PERTURBED = dict(
@@ -57,14 +56,7 @@ def _campaign(
     return c.json()["id"], true - nominal
 
 
-def _wait(client, url: str, timeout_s: float = 120.0) -> dict:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        body = client.get(url).json()
-        if body["status"] in ("ready", "failed"):
-            return body
-        time.sleep(0.2)
-    raise AssertionError(f"{url} still {body['status']} after {timeout_s} s")
+_wait = wait_done
 
 
 def _train(client, robot_id: int, kind: str, campaign_ids: list[int]) -> dict:  # type: ignore[no-untyped-def]

@@ -2,22 +2,19 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from tests.api.test_api_models import PERTURBED
-from tests.helpers import KR500_TOOL, assert_problem, make_robot, random_joints, reference_tcp
+from tests.helpers import (
+    KR500_TOOL,
+    assert_problem,
+    make_robot,
+    random_joints,
+    reference_tcp,
+    wait_done,
+)
 
-
-def _wait(client, url: str, timeout_s: float = 120.0) -> dict:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        body = client.get(url).json()
-        if body["status"] in ("ready", "failed"):
-            return body
-        time.sleep(0.2)
-    raise AssertionError(f"{url} still {body['status']}")
+_wait = wait_done
 
 
 def test_identify_predict_apply(client, counts) -> None:

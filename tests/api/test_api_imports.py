@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import io
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app.imports import parse_ipa
-from tests.helpers import assert_problem, make_robot, pose_matrix
+from tests.helpers import assert_problem, make_robot, pose_matrix, wait_model
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "imports"
 SERIES_A = DATA / "ipa_series_a_head.csv"
@@ -342,14 +341,8 @@ def test_register_needs_an_empty_campaign_and_archived_is_409(client) -> None:
     assert_problem(_import(client, c["id"], SERIES_A.read_bytes()), 409, "archived")
 
 
-def _wait(client, model_id: int, timeout_s: float = 180.0) -> dict:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        m = client.get(f"/api/v1/models/{model_id}").json()
-        if m["status"] in ("ready", "failed"):
-            return m
-        time.sleep(0.2)
-    raise AssertionError(f"model {model_id} still {m['status']}")
+def _wait(client, model_id: int) -> dict:  # type: ignore[no-untyped-def]
+    return wait_model(client, model_id, timeout_s=180.0)  # the UR10 hybrid trains longest
 
 
 def test_ur10_end_to_end_import_train_predict_held_out(client) -> None:

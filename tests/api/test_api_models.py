@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from tests.helpers import KR500_TOOL, assert_problem, make_robot, reference_tcp
+from tests.helpers import KR500_TOOL, assert_problem, make_robot, reference_tcp, wait_model
 
 PERTURBED = dict(
     a=[501.0, -1300.0, 54.8, 0.2, 0, 0],
@@ -44,14 +42,7 @@ def _campaign_with_smooth_errors(  # type: ignore[no-untyped-def]
     return c["id"], true - nominal
 
 
-def _wait(client, model_id: int, timeout_s: float = 120.0) -> dict:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        m = client.get(f"/api/v1/models/{model_id}").json()
-        if m["status"] in ("ready", "failed"):
-            return m
-        time.sleep(0.2)
-    raise AssertionError(f"model {model_id} still {m['status']} after {timeout_s} s")
+_wait = wait_model
 
 
 def test_train_activate_predict(client) -> None:

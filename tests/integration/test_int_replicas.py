@@ -38,7 +38,7 @@ from app.services.jobs import QUEUE_NAME, BrokerJobRunner, resolve_job
 from app.services.training import run_training
 from tests.api.test_api_compensate import CENTRE, _pose_at
 from tests.api.test_api_models import PERTURBED, _campaign_with_smooth_errors
-from tests.helpers import KR500_TOOL, make_robot, random_joints, reference_tcp
+from tests.helpers import KR500_TOOL, make_robot, random_joints, reference_tcp, wait_done
 
 pytestmark = pytest.mark.integration
 
@@ -138,14 +138,8 @@ def _client(p: Running) -> httpx.Client:
     return httpx.Client(base_url=p.url, headers={"X-API-Key": ADMIN_KEY}, timeout=30)
 
 
-def _wait(c: httpx.Client, url: str, timeout_s: float = 120.0) -> dict:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        body = c.get(url).json()
-        if body["status"] in ("ready", "failed"):
-            return body
-        time.sleep(0.1)
-    raise AssertionError(f"{url} still {body['status']} after {timeout_s} s")
+def _wait(c: httpx.Client, url: str) -> dict:
+    return wait_done(c, url, poll_s=0.1)
 
 
 def _compensated_by(c: httpx.Client, robot_id: int) -> int:
