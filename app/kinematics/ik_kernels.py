@@ -20,10 +20,15 @@ is not certainly the seeded choice) and the caller takes the general path.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:  # ik and dh import this module: annotations only
+    from app.kinematics.dh import RobotKinematics
+    from app.kinematics.ik import _Pieper
 
 OK, UNREACHABLE, JOINT_LIMITS, FALLBACK = 0, 1, 2, 3
 
@@ -47,7 +52,7 @@ WRIST_LOCK = 1e-12
 
 def pack(
     *,
-    pieper: object,
+    pieper: _Pieper,
     limits_deg: NDArray[np.float64],
     scale: NDArray[np.float64],
     shift: NDArray[np.float64],
@@ -62,12 +67,12 @@ def pack(
     """
     P = pieper
     K = np.zeros(K_SIZE)
-    K[:10] = [P.a1, P.d1, P.s_al1, P.a2, P.r3, P.phi3, P.offset, P.s_al4, P.c_gamma, P.d6]  # type: ignore[attr-defined]
-    K[Z5 : Z5 + 3] = P.z5_in_6  # type: ignore[attr-defined]
-    K[GT : GT + 9] = np.asarray(P.R_gamma6).T.ravel()  # type: ignore[attr-defined]
-    K[RX1 : RX1 + 9] = np.asarray(P.Rx1).ravel()  # type: ignore[attr-defined]
-    K[RX3 : RX3 + 9] = np.asarray(P.Rx3).ravel()  # type: ignore[attr-defined]
-    K[BINV : BINV + 12] = np.asarray(P.inv_base_T_0)[:3].ravel()  # type: ignore[attr-defined]
+    K[:10] = [P.a1, P.d1, P.s_al1, P.a2, P.r3, P.phi3, P.offset, P.s_al4, P.c_gamma, P.d6]
+    K[Z5 : Z5 + 3] = P.z5_in_6
+    K[GT : GT + 9] = np.asarray(P.R_gamma6).T.ravel()
+    K[RX1 : RX1 + 9] = np.asarray(P.Rx1).ravel()
+    K[RX3 : RX3 + 9] = np.asarray(P.Rx3).ravel()
+    K[BINV : BINV + 12] = np.asarray(P.inv_base_T_0)[:3].ravel()
     K[LO : LO + 6] = limits_deg[:, 0]
     K[HI : HI + 6] = limits_deg[:, 1]
     K[SC : SC + 6] = scale
@@ -527,16 +532,16 @@ def solve_seeded_batch(
 # ---------------------------------------------------------------------------- status and turn
 
 
-def status_turn_consts(robot: object) -> NDArray[np.float64]:
+def status_turn_consts(robot: RobotKinematics) -> NDArray[np.float64]:
     """Constants of :func:`status_turn` for a DH robot (``app.kinematics.dh.RobotKinematics``):
     per joint 1-4 direction, offset (deg), d, a (mm), alpha, beta (rad), then phi (deg, the A3
     value of the stretched arm), 25 values."""
-    r = robot  # duck-typed: the core kinematics pass a RobotKinematics
-    a, d = r.array("a"), r.array("d")  # type: ignore[attr-defined]
-    al = np.radians(r.array("alpha"))  # type: ignore[attr-defined]
-    be = np.radians(r.array("beta"))  # type: ignore[attr-defined]
-    direction = r.array("direction")  # type: ignore[attr-defined]
-    offset = r.array("theta_offset")  # type: ignore[attr-defined]
+    r = robot
+    a, d = r.array("a"), r.array("d")
+    al = np.radians(r.array("alpha"))
+    be = np.radians(r.array("beta"))
+    direction = r.array("direction")
+    offset = r.array("theta_offset")
     phi3 = math.atan2(-math.sin(al[2]) * d[3], a[2])
     theta3_stretched = math.atan2(0.0, a[1]) - phi3
     phi = (math.degrees(theta3_stretched) - offset[2]) * direction[2]
