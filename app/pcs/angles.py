@@ -63,7 +63,18 @@ _MODE_SEQ: dict[str, tuple[str, tuple[int, int, int]]] = {
     "ORIEULER": ("ZXZ", (0, 1, 2)),  # Rz(A2) Rx'(B2) Rz''(C2)
     "ORIRPY2": ("XYZ", (0, 1, 2)),  # Rx(A2) Ry'(B2) Rz''(C2)
 }
-ORIENTATION_MODES: tuple[str, ...] = tuple(_MODE_SEQ)
+ORIENTATION_MODES: tuple[OrientationMode, ...] = ("ORIRPY", "ORIEULER", "ORIRPY2")
+assert set(ORIENTATION_MODES) == set(_MODE_SEQ)
+
+
+def orientation_mode(text: str) -> OrientationMode:
+    """``text`` as an :data:`OrientationMode` (exact spelling); ValueError when it is not one
+    of :data:`ORIENTATION_MODES` (the message :class:`AngleConvention` gives)."""
+    for mode in ORIENTATION_MODES:
+        if mode == text:
+            return mode
+    raise ValueError(f"orientation mode {text!r} not modelled; use {ORIENTATION_MODES}")
+
 
 KUKA_R_NC_DEFAULT: NDArray[np.float64] = Rotation.from_euler("y", 90.0, degrees=True).as_matrix()
 """KUKA tool frame <- NC tool frame: Ry(+90 deg) takes NC z (working axis) onto KUKA x."""
@@ -182,7 +193,7 @@ class AngleConvention:
         else:
             R = np.asarray(tool_axis_change, dtype=float)
         return cls(
-            mode=mode_u,  # type: ignore[arg-type]
+            mode=orientation_mode(mode_u),
             angle_words=words,
             kuka_R_nc=R,
             ori_def_with_g_code=md21102,

@@ -303,7 +303,9 @@ def _value_end(masked: str, i: int) -> int:
             if depth <= 0:
                 break
         else:
-            j = _VALUE_RUN.match(masked, j).end()  # type: ignore[union-attr]
+            run = _VALUE_RUN.match(masked, j)
+            assert run is not None  # masked[j] is none of the run's stop characters
+            j = run.end()
             continue
         j += 1
     return j
@@ -333,7 +335,9 @@ def _group_end(masked: str, i: int) -> int:
 
 
 def _skip_blanks(masked: str, i: int) -> int:
-    return _BLANKS.match(masked, i).end()  # type: ignore[union-attr]
+    m = _BLANKS.match(masked, i)
+    assert m is not None  # the pattern matches the empty string
+    return m.end()
 
 
 def tokenize(
@@ -364,7 +368,7 @@ def tokenize(
             if en is not None or cn is not None:  # a plain number
                 vs, ve = m.span("en" if en is not None else "cn")
                 vt = code[vs:ve]
-                address = (ea or ca).upper()  # type: ignore[union-attr]
+                address = (ea or ca).upper()
                 w = Word(address, m.start(), ve, vs, vt, ea is not None, float(vt), "plain")
             else:
                 vs = m.end()
@@ -374,7 +378,7 @@ def tokenize(
                     continue
                 vt = code[vs:ve]
                 value, kind = _parse_value(vt)
-                address = ea.upper()  # type: ignore[union-attr]
+                address = ea.upper()
                 w = Word(address, m.start(), ve, vs, vt, True, value, kind)
             words.append(w)
             if address != "N":
@@ -443,15 +447,11 @@ def _comment_mark(comment: str, tag: str) -> Mark | None:
 
 def _h_mark(w: Word) -> Mark:
     v = w.value
-    ok = (
-        w.kind == "plain"
-        and v is not None
-        and math.isfinite(v)
-        and 0 <= v <= MAX_POINT_ID
-        and v == int(v)
-    )
+    pid = None
+    if w.kind == "plain" and v is not None and math.isfinite(v) and 0 <= v <= MAX_POINT_ID:
+        pid = int(v) if v == int(v) else None
     text = w.value_text if len(w.value_text) <= 40 else w.value_text[:37] + "..."
-    return Mark("hfunction", int(v) if ok else None, f"{w.address}={text}")  # type: ignore[arg-type]
+    return Mark("hfunction", pid, f"{w.address}={text}")
 
 
 def _utf8_size(text: str) -> int:

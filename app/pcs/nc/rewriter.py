@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from app.kinematics.poses import geodesic_angle_deg, pose_to_matrix
-from app.pcs.angles import DEFAULT_CONVENTION, AngleConvention, kuka_pose_to_nc
+from app.pcs.angles import DEFAULT_CONVENTION, AngleConvention, kuka_pose_to_nc, orientation_mode
 from app.pcs.nc.parser import Line, Program, Word
 from app.pcs.nc.state import ConfigurationSource, MarkedPoint, Scanner, Step, resolve
 
@@ -40,6 +41,17 @@ class LineReport:
     warnings: tuple[str, ...] = ()
     construct: str | None = None
     configuration: dict[str, int | ConfigurationSource | None] | None = None
+
+
+class _ReportCommon(TypedDict):
+    """The :class:`LineReport` fields every outcome of a marked line shares."""
+
+    line_no: int
+    point_id: int | None
+    pose_kuka: NDArray[np.float64] | None
+    nc_before: NDArray[np.float64] | None
+    construct: str | None
+    configuration: dict[str, int | ConfigurationSource | None] | None
 
 
 @dataclass(frozen=True)
@@ -188,7 +200,7 @@ def _rewrite_marked(
     angle_decimals: int,
 ) -> tuple[LineReport, str]:
     line = step.line
-    common = {
+    common: _ReportCommon = {
         "line_no": line.line_no,
         "point_id": mp.point_id,
         "pose_kuka": mp.pose_kuka,
@@ -200,32 +212,47 @@ def _rewrite_marked(
             "source": mp.configuration_source,
         },
     }
-    none: dict = {"result_kuka": None, "nc_after": None}
+    warnings: tuple[str, ...] = ()
     if len(line.h_functions) > 3:  # at most 3 H functions per block on the 840D
-        none["warnings"] = (f"{len(line.h_functions)} H functions in one block (840D: 3)",)
-    if mp.refusal is not None:
-        rep = LineReport(**common, status="refused", refusal=mp.refusal, detail=mp.detail, **none)
+        warnings = (f"{len(line.h_functions)} H functions in one block (840D: 3)",)
+
+    def kept(status: str, refusal: str | None, detail: str) -> tuple[LineReport, str]:
+        """The line as written, with its report (refused or no result)."""
+        rep = LineReport(
+            **common,
+            status=status,
+            refusal=refusal,
+            detail=detail,
+            result_kuka=None,
+            nc_after=None,
+            warnings=warnings,
+        )
         return rep, line.text
+
+    if mp.refusal is not None:
+        return kept("refused", mp.refusal, mp.detail)
     if line.line_no in refusals:
         code, detail = refusals[line.line_no]
-        return LineReport(
-            **common, status="refused", refusal=code, detail=detail, **none
-        ), line.text
+        return kept("refused", code, detail)
     res = results.get(line.line_no)
     if res is None:
-        return LineReport(**common, status="no_result", refusal=None, detail="", **none), line.text
+        return kept("no_result", None, "")
     rk = np.asarray(res, dtype=float)
     if rk.shape != (6,) or not np.all(np.isfinite(rk)):
         raise ValueError(f"result for line {line.line_no} must be 6 finite values, got {res!r}")
     assert mp.pose_nc is not None and mp.pose_kuka is not None
-    conv = convention if mp.mode == convention.mode else replace(convention, mode=mp.mode)  # type: ignore[arg-type]
+    conv = (
+        convention
+        if mp.mode == convention.mode
+        else replace(convention, mode=orientation_mode(mp.mode))
+    )
     nc_after = kuka_pose_to_nc(rk, conv, base_T_wcs, ref_angles_deg=mp.pose_nc[3:])
     text = _rewrite_line(
         line, step.coords, convention.words, nc_after, not step.absolute, decimals, angle_decimals
     )
     rep = LineReport(
         **common,
-        warnings=none.get("warnings", ()),
+        warnings=warnings,
         status="rewritten",
         refusal=None,
         detail="",

@@ -14,12 +14,18 @@ import math
 import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Literal, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from app.pcs.angles import DEFAULT_CONVENTION, ORIENTATION_MODES, AngleConvention, nc_to_kuka_pose
+from app.pcs.angles import (
+    DEFAULT_CONVENTION,
+    ORIENTATION_MODES,
+    AngleConvention,
+    nc_to_kuka_pose,
+    orientation_mode,
+)
 from app.pcs.nc.parser import (
     _CHECK_EVERY,
     Line,
@@ -473,7 +479,7 @@ class Scanner:
             blocking.pop("iso", None)
         unknown = sorted(g - _G_KNOWN)
         if (unknown or odd_g is not None) and "unknown_g" not in blocking:
-            what = f"G{unknown[0]}" if unknown else f"G{odd_g.value_text[:20]}"  # type: ignore[union-attr]
+            what = f"G{unknown[0]}" if unknown or odd_g is None else f"G{odd_g.value_text[:20]}"
             blocking["unknown_g"] = Construct(what, f"{what}, a G code robopcs does not model", n)
 
     def _keywords(self, n: int, kw: frozenset[str], stmts: Sequence[Statement]) -> None:  # noqa: C901
@@ -665,6 +671,14 @@ class MarkedPoint:
     configuration_source: ConfigurationSource = "unknown"
 
 
+class _Configuration(TypedDict):
+    """The configuration fields of :class:`MarkedPoint` (refused or not)."""
+
+    status: int | None
+    turn: int | None
+    configuration_source: ConfigurationSource
+
+
 def resolve(step: Step, convention: AngleConvention, base_T_wcs: ArrayLike | None) -> MarkedPoint:  # noqa: C901
     """The marked block of ``step`` resolved (or refused) through its modal state."""
     line, st, coords = step.line, step.modal, step.coords
@@ -677,7 +691,7 @@ def resolve(step: Step, convention: AngleConvention, base_T_wcs: ArrayLike | Non
         k in coords and (coords[k].kind == "IC" or (coords[k].kind == "plain" and not st.absolute))
         for k in words6
     )
-    config = {
+    config: _Configuration = {
         "status": step.status,
         "turn": step.turn,
         "configuration_source": step.configuration_source,
@@ -729,13 +743,17 @@ def resolve(step: Step, convention: AngleConvention, base_T_wcs: ArrayLike | Non
                 return refuse("incremental_unknown", f"{k} incremental, no absolute value before")
             values.append(prev + (float(coords[k].value or 0.0) if inc else 0.0))
         else:
-            values.append(float(coords[k].value))  # type: ignore[arg-type]
+            v = coords[k].value
+            assert v is not None  # expressions are refused above
+            values.append(float(v))
     bad = [k for k, v in zip(words6, values, strict=True) if not math.isfinite(v)]
     bad += [k for k, v in zip(words6, values, strict=True) if k not in bad and abs(v) > VALUE_LIMIT]
     if bad:
         return refuse("value_out_of_range", f"{', '.join(bad)} beyond +-{VALUE_LIMIT:g}")
     pose_nc = np.asarray(values, dtype=float)
-    conv = convention if mode == convention.mode else replace(convention, mode=mode)  # type: ignore[arg-type]
+    conv = (
+        convention if mode == convention.mode else replace(convention, mode=orientation_mode(mode))
+    )
     pose_kuka = nc_to_kuka_pose(pose_nc, conv, base_T_wcs)
     return MarkedPoint(
         line.line_no, mark.point_id, line.block_number, pose_kuka, pose_nc, mode, incremental,
