@@ -263,7 +263,11 @@ def axis_heatmaps_png(report: Mapping[str, Any], *, method: str = "Uncompensated
     plane = vec.get("plane") or ["x", "y"]
     u, v = names.index(plane[0]), names.index(plane[1])
     fig = _new_figure(figsize=(13.5, 4.2), layout="constrained")
-    fig.get_layout_engine().set(wspace=0.08)  # room between a colorbar and the next panel
+    from matplotlib.layout_engine import ConstrainedLayoutEngine  # loaded by _new_figure
+
+    engine = fig.get_layout_engine()
+    assert isinstance(engine, ConstrainedLayoutEngine)  # layout="constrained"
+    engine.set(wspace=0.08)  # room between a colorbar and the next panel
     axes = fig.subplots(1, 3, squeeze=False)[0]
     for k, name in enumerate(names):
         ax = axes[k]

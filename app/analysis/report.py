@@ -19,7 +19,7 @@ from __future__ import annotations
 import base64
 import datetime as dt
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, TypedDict
 
 import jinja2
 import numpy as np
@@ -39,7 +39,24 @@ def _vec(a: ArrayLike, n: int | None, name: str) -> NDArray[np.float64]:
     return v
 
 
-def _stats(norms: NDArray[np.float64]) -> dict[str, float | int] | None:
+class Cell(TypedDict):
+    """|e| statistics of one table cell (the test points of one method and region), mm."""
+
+    n: int
+    mean_mm: float
+    min_mm: float
+    max_mm: float
+    rms_mm: float
+
+
+class Row(TypedDict):
+    """One method's row of the residual table: a cell per column (None: no points)."""
+
+    method: str
+    cells: list[Cell | None]
+
+
+def _stats(norms: NDArray[np.float64]) -> Cell | None:
     if norms.size == 0:
         return None
     return {
@@ -61,7 +78,7 @@ def model_report(  # noqa: C901
     nominal_xyz_mm: ArrayLike,
     uncompensated_mm: ArrayLike,
     compensated_mm: ArrayLike | Mapping[str, ArrayLike] | None = None,
-    regions: Sequence[str] | ArrayLike | None = None,
+    regions: Sequence[object] | NDArray[Any] | None = None,
     region_order: Sequence[str] | None = None,
     cv_residuals_mm: ArrayLike | None = None,
     histogram_bins: int = 20,
@@ -114,7 +131,9 @@ def model_report(  # noqa: C901
     masks = {c: (labels == c) if c != ALL else np.ones(n, dtype=bool) for c in columns}
     norms = {m: np.linalg.norm(e, axis=1) for m, e in methods.items()}
 
-    rows = [{"method": m, "cells": [_stats(norms[m][masks[c]]) for c in columns]} for m in methods]
+    rows: list[Row] = [
+        {"method": m, "cells": [_stats(norms[m][masks[c]]) for c in columns]} for m in methods
+    ]
     improvement: dict[str, dict[str, dict[str, float] | None]] = {}
     base = rows[0]["cells"]
     for row in rows[1:]:
