@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from sqlalchemy import func, select, update
@@ -10,6 +11,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.calibration.base_frame import (
+    BaseFrameFit,
     base_frame_from_axis_circles,
     base_frame_from_l_path,
     base_frame_from_targets,
@@ -26,9 +28,11 @@ from app.errors import ProblemError, invalid, not_found
 from app.kinematics import poses
 from app.kinematics.dh import DHJoint, RobotKinematics, fk_dh
 from app.kinematics.presets import PRESETS
+from app.schemas.common import Pose
 from app.schemas.robots import (
     BaseFrameCreate,
     BaseFrameOut,
+    Bounds,
     DHRow,
     PresetOut,
     RegionCreate,
@@ -64,7 +68,7 @@ def list_presets() -> list[PresetOut]:
             description=p.description,
             dh=[DHRow(**r) for r in dh_rows(p.kinematics)],
             joint_limits=[list(lim) for lim in p.kinematics.joint_limits_deg],
-            default_tool=dict(zip("xyzabc", p.default_tool, strict=True)),
+            default_tool=Pose.from_list(p.default_tool),
         )
         for p in PRESETS.values()
     ]
@@ -136,9 +140,9 @@ def robot_out(*, db: Session, robot: Robot) -> RobotOut:
         preset=robot.preset,
         dh=[DHRow(**r) for r in robot.dh],
         joint_limits=robot.joint_limits,
-        default_tool=dict(zip("xyzabc", robot.default_tool, strict=True)),
-        base=dict(zip("xyzabc", robot.base, strict=True)),
-        world_T_base=dict(zip("xyzabc", bf.world_T_base, strict=True)) if bf else None,
+        default_tool=Pose.from_list(robot.default_tool),
+        base=Pose.from_list(robot.base),
+        world_T_base=Pose.from_list(bf.world_T_base) if bf else None,
         created_at=robot.created_at,
     )
 
@@ -191,6 +195,7 @@ def _calibration_refusal(exc: CalibrationError, loc: list[str | int]) -> Problem
 def set_base_frame(
     *, db: Session, robot: Robot, body: BaseFrameCreate, created_by: str | None
 ) -> BaseFrame:
+    diagnostics: dict[str, Any]
     if body.world_T_base is not None:
         world_T_base = body.world_T_base.as_list()
         method, diagnostics = "pose", {}
@@ -237,6 +242,7 @@ def set_base_frame(
 
 def _base_from_motions(robot: Robot, body: BaseFrameCreate) -> tuple[list[float], str, dict]:
     """World_T_B from an L-shaped Cartesian path (ELM paper) or single-axis circles."""
+    fit: BaseFrameFit
     if body.l_path is not None:
         lp = body.l_path
         try:
@@ -304,7 +310,7 @@ def base_frame_out(row: BaseFrame) -> BaseFrameOut:
     return BaseFrameOut(
         id=row.id,
         robot_id=row.robot_id,
-        world_T_base=dict(zip("xyzabc", row.world_T_base, strict=True)),
+        world_T_base=Pose.from_list(row.world_T_base),
         method=row.method,
         is_current=row.is_current,
         diagnostics=row.diagnostics or {},
@@ -353,19 +359,16 @@ def current_tool(region: Region) -> RegionTool | None:
 
 def region_out(region: Region) -> RegionOut:
     tool = current_tool(region)
-    bounds = (
-        {"min": region.bounds_min, "max": region.bounds_max}
-        if region.bounds_min is not None
-        else None
-    )
+    lo, hi = region.bounds_min, region.bounds_max
+    bounds = Bounds(min=lo, max=hi) if lo is not None and hi is not None else None
     return RegionOut(
         id=region.id,
         robot_id=region.robot_id,
         name=region.name,
-        center=dict(zip("xyzabc", region.center, strict=True)),
+        center=Pose.from_list(region.center),
         max_angle_deg=region.max_angle_deg,
         bounds=bounds,
-        tool=dict(zip("xyzabc", tool.WR_T_TDR, strict=True)) if tool else None,
+        tool=Pose.from_list(tool.WR_T_TDR) if tool else None,
         tool_method=tool.method if tool else None,
         tool_diagnostics=tool.diagnostics if tool else None,
         tool_by=tool.created_by if tool else None,
@@ -393,12 +396,14 @@ def set_region_tool(
             raise invalid(["body", "joints"], "outside the robot's joint limits")
         base_T_W = fk_dh(kin, joints)
         world_T_base = poses.pose_to_matrix(bf.world_T_base)
+        assert body.joints is not None  # RegionToolSet: the other ways need joints
         diagnostics = {"base_frame_id": bf.id, "joints": list(body.joints)}
         if body.measured_tcp_world is not None:
             world_T_TDR = poses.pose_to_matrix(body.measured_tcp_world.as_list())
             WR_T_TDR = region_tool_from_frame(world_T_base, base_T_W, world_T_TDR)
             method = "measured_frame"
         else:
+            assert body.targets_tool is not None and body.targets_world is not None
             try:
                 WR_T_TDR, rigid = region_tool_from_targets(
                     world_T_base, base_T_W, body.targets_tool, body.targets_world
