@@ -130,8 +130,9 @@ class SimulatedCell:
 
     def physical_tool(self, active_tool_pose: ArrayLike | None = None) -> NDArray[np.float64]:
         """True W_T_T (4x4) of the tool on the flange while ``active_tool_pose`` is active."""
-        follows = self.tool_follows_data and active_tool_pose is not None
-        data = active_tool_pose if follows else self.default_tool_pose
+        data: ArrayLike = self.default_tool_pose
+        if self.tool_follows_data and active_tool_pose is not None:
+            data = active_tool_pose
         return self.true_robot.true_tool(pose_to_matrix(data))
 
     @property

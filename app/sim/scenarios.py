@@ -45,6 +45,7 @@ above the floor; three platform targets lie on the floor beside the robot.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -445,6 +446,7 @@ def elm2018_errors(cell: SimulatedCell, scenario: Scenario) -> CalibratedErrors:
     return base_tcp_calibrated_errors(cell, q, pw, scenario.split["train"], ev)
 
 
-def with_true_robot(scenario: Scenario, **changes: object) -> Scenario:
-    """The scenario with some TrueRobotConfig fields replaced (tuning, tests)."""
+def with_true_robot(scenario: Scenario, **changes: Any) -> Scenario:
+    """The scenario with some TrueRobotConfig fields replaced (tuning, tests); the names and
+    values go to :func:`dataclasses.replace` as given (a field of any type)."""
     return replace(scenario, true_robot=replace(scenario.true_robot, **changes))

@@ -72,7 +72,7 @@ class LaserTracker:
         return rot, np.asarray(self.config.drift_mm_per_h) * h
 
     def _times(self, n: int) -> NDArray[np.float64]:
-        t = self.clock_s + self.config.seconds_per_point * np.arange(n)
+        t = self.clock_s + self.config.seconds_per_point * np.arange(n, dtype=np.float64)
         self.clock_s += self.config.seconds_per_point * n
         return t
 

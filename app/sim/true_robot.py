@@ -133,12 +133,22 @@ class TrueRobotConfig:
     def only(self, *effects: str) -> TrueRobotConfig:
         """This config with every effect off except ``effects`` (field names such as
         ``"compliance"``); sizes are kept."""
-        names = ("dh_errors", "compliance", "gear_errors", "backlash", "base_error", "tcp_error")
-        names += ("repeatability",)
+        names: tuple[str, ...] = ("dh_errors", "compliance", "gear_errors", "backlash")
+        names += ("base_error", "tcp_error", "repeatability")
         unknown = set(effects) - set(names)
         if unknown:
             raise ValueError(f"unknown effects {sorted(unknown)}; known: {names}")
-        return replace(self, **{n: n in effects for n in names})
+        on = set(effects)
+        return replace(
+            self,
+            dh_errors="dh_errors" in on,
+            compliance="compliance" in on,
+            gear_errors="gear_errors" in on,
+            backlash="backlash" in on,
+            base_error="base_error" in on,
+            tcp_error="tcp_error" in on,
+            repeatability="repeatability" in on,
+        )
 
 
 @dataclass(frozen=True)
@@ -345,7 +355,7 @@ class TrueRobot:
 
     def noise_state(self) -> dict[str, Any]:
         """The repeatability generator's state (:meth:`set_noise_state` replays its draws)."""
-        return copy.deepcopy(self._noise.bit_generator.state)
+        return copy.deepcopy(dict(self._noise.bit_generator.state))
 
     def set_noise_state(self, state: dict[str, Any]) -> None:
         self._noise.bit_generator.state = copy.deepcopy(state)
