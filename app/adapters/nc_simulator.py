@@ -174,7 +174,7 @@ class _WriteRights:
 
         self._base = SimpleRoleRuleset()
         self.writers = writers
-        self._write = ua.NodeId(ua.ObjectIds.WriteRequest_Encoding_DefaultBinary)
+        self._write = ua.NodeId(ua.Int32(ua.ObjectIds.WriteRequest_Encoding_DefaultBinary))
 
     def check_validity(self, user: Any, action_type_id: Any, body: Any) -> bool:
         if action_type_id == self._write and getattr(user, "name", None) not in self.writers:
@@ -255,14 +255,14 @@ class NCSimulator:
             await server.load_private_key(str(sec.private_key))
             sec.trusted.mkdir(parents=True, exist_ok=True)
             self.trust_list = _TrustList(sec)
-            server.set_certificate_validator(self.trust_list)  # type: ignore[arg-type]
+            server.set_certificate_validator(self.trust_list)
         for i in range(self.namespaces_before):
             await server.register_namespace(f"urn:robopcs:sim-nc:other-{i}")
         self.ns = await server.register_namespace(rparams.SINUMERIK_NAMESPACE_URI)
         objects = server.nodes.objects
         for n in self.r_numbers:
             nid = self.node_id(n)
-            var = await objects.add_variable(nid, nid.Identifier, 0.0, ua.VariantType.Double)
+            var = await objects.add_variable(nid, str(nid.Identifier), 0.0, ua.VariantType.Double)
             await var.set_writable()
         first = min(self.r_numbers)
         for count in range(1, len(self.r_numbers) + 1):
@@ -270,7 +270,9 @@ class NCSimulator:
                 first, count, channel=self.channel, index_offset=self.index_offset, ns=self.ns
             )
             nid = ua.NodeId.from_string(rid)
-            await objects.add_variable(nid, nid.Identifier, [0.0] * count, ua.VariantType.Double)
+            await objects.add_variable(
+                nid, str(nid.Identifier), [0.0] * count, ua.VariantType.Double
+            )
             server.iserver.aspace.set_attribute_value_callback(
                 nid, ua.AttributeIds.Value, self._range_reader(first, count)
             )
@@ -308,7 +310,8 @@ class NCSimulator:
             if not ok:
                 # the NC refuses it; here the value is replaced by the old one before the write
                 self.refused_writes += 1
-                old = self.server.iserver.aspace.read_attribute_value(  # type: ignore[union-attr]
+                assert self.server is not None  # start() registered this callback
+                old = self.server.iserver.aspace.read_attribute_value(
                     wv.NodeId, ua.AttributeIds.Value
                 )
                 wv.Value = old
@@ -330,6 +333,7 @@ class NCSimulator:
 
         assert self.server is not None
         dv = self.server.iserver.aspace.read_attribute_value(self.node_id(n), ua.AttributeIds.Value)
+        assert dv.Value is not None  # every R parameter node holds a Double
         return float(dv.Value.Value)
 
     async def set(self, n: int, value: float) -> None:

@@ -553,8 +553,8 @@ class BridgeCliOptions:
     read_mode: str = "range"
     user: str | None = None
     password: str | None = None
-    security_policy: str = "None"
-    security_mode: str = "SignAndEncrypt"
+    security_policy: Literal["None", "Basic256Sha256"] = "None"
+    security_mode: Literal["Sign", "SignAndEncrypt"] = "SignAndEncrypt"
     certificate: Path | None = None
     private_key: Path | None = None
     server_certificate: Path | None = None
@@ -588,6 +588,7 @@ def cli_main(args: BridgeCliOptions) -> int:
     if args.endpoint is None or args.robot_id is None:
         print("robopcs bridge: --endpoint and --robot-id are required", file=sys.stderr)
         return 2
+    endpoint = args.endpoint
     logging.basicConfig(level=settings.log_level, format="%(asctime)s %(name)s %(message)s")
     logging.getLogger("asyncua").setLevel(logging.WARNING)
     password = args.password if args.password is not None else os.environ.get("ROBOPCS_NC_PASSWORD")
@@ -615,7 +616,7 @@ def cli_main(args: BridgeCliOptions) -> int:
 
     def config(lay: RBlockLayout) -> BridgeConfig:
         return BridgeConfig(
-            endpoint=args.endpoint,
+            endpoint=endpoint,
             layout=lay,
             channel=args.channel,
             index_offset=args.index_offset,

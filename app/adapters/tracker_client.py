@@ -330,6 +330,8 @@ class TrackerClient:
         spec = self._spec(region)
         idx = np.arange(len(spec.plan_poses)) if indices is None else np.asarray(indices)
         poses = spec.plan_poses[idx]
+        body_tool: str | dict[str, Any]
+        kind: ToolKind
         if tool_region is None:
             tool_pose, body_tool, kind = self.cell.default_tool_pose, "default", "default"
         else:
@@ -732,17 +734,17 @@ class TrackerClient:
         regions' campaigns drilling every region. Regions without such a campaign are skipped.
         """
         names = list(regions or [s.name for s in self.scenario.regions])
-        found = {n: self.latest_campaign(n, tool) for n in names}
-        names = [n for n in names if found[n] is not None]
+        found = {n: c for n in names if (c := self.latest_campaign(n, tool)) is not None}
+        names = [n for n in names if n in found]
         if not names:
             raise RuntimeError(f"no fake-tracker campaigns with the {tool} tool: run measure")
         label = f"{kind} on {tool}-tool campaigns" + (" (per region)" if per_region else "")
         if not per_region:
-            model = self.train_model(kind, [found[n]["id"] for n in names], params)  # type: ignore[index]
+            model = self.train_model(kind, [found[n]["id"] for n in names], params)
             return self.drill(model["id"], regions=names, label=label)
-        parts = []
+        parts: list[RegionDrill] = []
         for n in names:
-            model = self.train_model(kind, [found[n]["id"]], params)  # type: ignore[index]
+            model = self.train_model(kind, [found[n]["id"]], params)
             parts.extend(self.drill(model["id"], regions=[n]).regions)
         return DrillReport(label=label, regions=tuple(parts))
 
