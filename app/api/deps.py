@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Awaitable, Callable, Iterator
 from typing import Annotated
 
 from fastapi import Depends, Path, Query, Request, Security
@@ -67,7 +67,7 @@ async def _principal(request: Request, key: str | None) -> Principal:
     return principal
 
 
-def require(role: str):  # type: ignore[no-untyped-def]
+def require(role: str) -> Callable[..., Awaitable[Principal]]:
     """Dependency admitting ``role`` and the roles above it (hmi < engineer < admin).
 
     Async on purpose: a sync dependency is run in the thread pool, and that hop (with the

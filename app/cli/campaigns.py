@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Literal
 
 import typer
-from rich.progress import BarColumn, DownloadColumn, Progress, TextColumn
+from rich.progress import BarColumn, DownloadColumn, Progress, TaskID, TextColumn
 
 from app.cli._common import DEFAULT_URL as _URL
 from app.cli._common import (
@@ -103,7 +104,7 @@ def show(
 ImportFormatOpt = Literal["auto", "csv", "ipa", "spatial-analyzer", "generic-csv"]
 
 
-def _chunks(data: bytes, bar: Progress, task: int, size: int = 1 << 16):  # type: ignore[no-untyped-def]
+def _chunks(data: bytes, bar: Progress, task: TaskID, size: int = 1 << 16) -> Iterator[bytes]:
     for i in range(0, len(data), size):
         yield data[i : i + size]
         bar.update(task, advance=min(size, len(data) - i))
@@ -135,6 +136,7 @@ def import_file(
                 EXIT_USAGE,
             )
         format = "csv"
+    params: dict[str, str]
     if format == "csv":
         path, params, ctype = (
             f"/api/v1/campaigns/{campaign}/measurements",

@@ -5,13 +5,19 @@ service (app.adapters.tracker_client); ``robopcs sim nc``: a simulated 840D sl
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal, TypeVar
 
 import typer
 
 from app.cli._common import EXIT_DOWN, EXIT_FAILED, EXIT_USAGE, err, fail
+
+if TYPE_CHECKING:  # the simulator's client is imported by the commands that use it
+    from app.adapters.tracker_client import TrackerClient
+
+T = TypeVar("T")
 
 app = typer.Typer(help="fake laser-tracker client, simulated NC", no_args_is_help=True)
 
@@ -41,7 +47,9 @@ def model_kinds() -> list[str]:
     return sorted(MODEL_KINDS)
 
 
-def _client(scenario: str, url: str, key: str | None, seed: int | None, timeout: float):  # type: ignore[no-untyped-def]
+def _client(
+    scenario: str, url: str, key: str | None, seed: int | None, timeout: float
+) -> TrackerClient:
     from app.adapters.tracker_client import TrackerClient
     from app.cli._common import resolve_key
     from app.sim.scenarios import get_scenario
@@ -53,7 +61,7 @@ def _client(scenario: str, url: str, key: str | None, seed: int | None, timeout:
     )
 
 
-def _run(what: str, fn):  # type: ignore[no-untyped-def]
+def _run(what: str, fn: Callable[[], T]) -> T:
     """Run ``fn()``; service errors and an unreachable service become one line."""
     import httpx
 
