@@ -14,7 +14,7 @@ from sqlalchemy.exc import TimeoutError as SQLAlchemyTimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.errors import ProblemError
-from app.schemas.common import Problem
+from app.schemas.common import Problem, ValidationIssue
 
 log = logging.getLogger("robopcs.errors")
 PROBLEM_JSON = "application/problem+json"
@@ -35,7 +35,7 @@ def problem_response(
         status=status,
         detail=detail,
         code=code,
-        errors=errors,
+        errors=None if errors is None else [ValidationIssue.model_validate(e) for e in errors],
     ).model_dump(exclude_none=True)
     return JSONResponse(body, status_code=status, media_type=PROBLEM_JSON, headers=headers)
 
@@ -64,11 +64,11 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = [
+        errors: list[dict[str, Any]] = [
             {"loc": _clean_loc(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type")}
             for e in exc.errors()
         ]
-        first = errors[0] if errors else {"loc": [], "msg": "invalid request"}
+        first: dict[str, Any] = errors[0] if errors else {"loc": [], "msg": "invalid request"}
         where = ".".join(str(p) for p in first["loc"])
         detail = f"{where}: {first['msg']}" if where else first["msg"]
         if len(errors) > 1:

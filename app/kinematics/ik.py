@@ -262,7 +262,7 @@ def _analytic(P: _Pieper, B_T_W: NDArray[np.float64]) -> tuple[NDArray, NDArray,
         t4 = np.where(L, np.array([0.0, np.pi]), t4)
         f = np.where(L, f0[..., None] + np.array([0.0, np.pi]), f)
         b = np.where(L, np.where(up, 0.0, np.pi)[..., None] * ws, b)
-    th = np.empty((m, 2, 2, 2, 6))
+    th: NDArray[np.float64] = np.empty((m, 2, 2, 2, 6))
     th[..., 0] = t1e[..., None]
     th[..., 1] = t2[..., None]
     th[..., 2] = t3[..., None]
@@ -939,8 +939,8 @@ def solve_batch(
     consts = _kernel_consts(model)
     T = np.asarray(base_T_tool, dtype=float)
     if consts is None or T.ndim != 3:
-        q, codes, _ = _solve_batch(model, T, tool, seed_joints_deg, singularity_tol_deg)
-        return q, codes
+        q_all, codes_all, _ = _solve_batch(model, T, tool, seed_joints_deg, singularity_tol_deg)
+        return q_all, codes_all
     # Exact Pieper rows: the compiled closed form per pose; the poses it cannot certify
     # (their chosen branch needs refinement) take the vectorised path.
     m = T.shape[0]

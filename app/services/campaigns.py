@@ -13,7 +13,7 @@ from sqlalchemy import func, insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.db.models import Campaign, Measurement, Robot
+from app.db.models import Campaign, Measurement, Region, Robot
 from app.errors import ProblemError, invalid, not_found
 from app.kinematics import poses
 from app.schemas.campaigns import (
@@ -25,7 +25,7 @@ from app.schemas.campaigns import (
     PointOut,
     RegionRef,
 )
-from app.schemas.common import MAX_LENGTH_MM, TEMPERATURE_RANGE_C, has_control_characters
+from app.schemas.common import MAX_LENGTH_MM, TEMPERATURE_RANGE_C, Pose, has_control_characters
 from app.services import robots as robot_service
 from app.services.kinematics import kinematic_model, tcp_positions
 
@@ -62,6 +62,7 @@ def create_campaign(*, db: Session, body: CampaignCreate, created_by: str | None
     if region_id is not None:
         _region_of(db, robot, region_id, ["body", "region_id"])
     base_frame_id = None
+    world_T_base: list[float] | None
     if body.world_T_base is not None:
         world_T_base = body.world_T_base.as_list()
     else:
@@ -91,9 +92,7 @@ def create_campaign(*, db: Session, body: CampaignCreate, created_by: str | None
     return row
 
 
-def _region_of(db: Session, robot: Robot, region_id: int, loc: list[str | int]):  # type: ignore[no-untyped-def]
-    from app.db.models import Region
-
+def _region_of(db: Session, robot: Robot, region_id: int, loc: list[str | int]) -> Region:
     region = db.get(Region, region_id)
     if region is None or region.robot_id != robot.id:
         raise invalid(loc, f"region {region_id} does not exist for robot {robot.id}")
@@ -199,14 +198,14 @@ def _perpendicularity(
 
 
 def campaign_out(*, db: Session, campaign: Campaign, with_stats: bool = False) -> CampaignOut:
-    def pose(v: list[float] | None):  # type: ignore[no-untyped-def]
-        return dict(zip("xyzabc", v, strict=True)) if v is not None else None
+    def pose(v: list[float] | None) -> Pose | None:
+        return Pose.from_list(v) if v is not None else None
 
     return CampaignOut(
         id=campaign.id,
         robot_id=campaign.robot_id,
         name=campaign.name,
-        tool=pose(campaign.tool),
+        tool=Pose.from_list(campaign.tool),
         tool_source=campaign.tool_source,
         tool_region_id=campaign.tool_region_id,
         region_id=campaign.region_id,

@@ -8,7 +8,7 @@ the templates in app/templates. Outliers on the campaign page follow a robust ru
 from __future__ import annotations
 
 import datetime as dt
-from typing import Any, Literal
+from typing import Any, Literal, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +27,7 @@ from app.db.models import (
     Measurement,
     Region,
 )
+from app.schemas.robots import RegionOut
 from app.services import campaigns as campaign_service
 from app.services import models as model_service
 from app.services import robots as robot_service
@@ -90,12 +91,19 @@ def activate_from_console(*, db: Session, model_id: int, who: str | None) -> Err
 # ---------------------------------------------------------------- robot page
 
 
+class _RegionView(TypedDict):
+    """A region of the robot page: its answer and its tools, newest first."""
+
+    out: RegionOut
+    tools: list[dict[str, Any]]
+
+
 def robot_page(*, db: Session, robot_id: int) -> dict[str, Any]:
     """A robot with its regions (and tool history), base frames, campaigns, models, active
     model and activation trail (404 unknown robot)."""
     robot = robot_service.get_robot(db=db, robot_id=robot_id)
     bf = robot_service.current_base_frame(db=db, robot_id=robot.id)
-    regions = [
+    regions: list[_RegionView] = [
         {
             "out": robot_service.region_out(r),
             "tools": [

@@ -28,6 +28,7 @@ from app.kinematics import poses
 from app.kinematics.dh import DHJoint, RobotKinematics, fk_dh
 from app.kinematics.ik import solve_batch
 from app.schemas.calibration import KinCalCreate, KinCalOut, PosePlanRequest, SamplingPlanRequest
+from app.schemas.common import Pose
 from app.services import robots as robot_service
 from app.services.campaigns import campaign_arrays
 from app.services.job_rows import checkpoint, mark_row_crashed, run_row_job
@@ -129,8 +130,8 @@ def get(*, db: Session, robot: Robot, cal_id: int) -> KinematicCalibration:
 
 
 def out(row: KinematicCalibration) -> KinCalOut:
-    def pose(v):  # type: ignore[no-untyped-def]
-        return dict(zip("xyzabc", v, strict=True)) if v is not None else None
+    def pose(v: list[float] | None) -> Pose | None:
+        return Pose.from_list(v) if v is not None else None
 
     return KinCalOut(
         id=row.id,

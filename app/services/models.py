@@ -5,11 +5,14 @@ from __future__ import annotations
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from sqlalchemy import func, select
+from sqlalchemy.dialects.postgresql import Insert as PostgresqlInsert
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
+from sqlalchemy.dialects.sqlite import Insert as SqliteInsert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.exc import DBAPIError
 from sqlalchemy.exc import TimeoutError as SQLAlchemyTimeoutError
@@ -69,7 +72,8 @@ def queue_model(*, db: Session, body: ModelCreate, created_by: str | None) -> Er
             )
         by_region: dict[int, set] = {}
         for c in campaigns:
-            by_region.setdefault(c.region_id, set()).add(tuple(c.tool))  # type: ignore[arg-type]
+            if c.region_id is not None:  # every one (checked above)
+                by_region.setdefault(c.region_id, set()).add(tuple(c.tool))
         mixed = [r for r, t in by_region.items() if len(t) > 1]
         if mixed:
             raise invalid(
@@ -316,7 +320,10 @@ def _set_active(*, db: Session, row: ErrorModelRow, who: str | None) -> ActiveMo
     return act
 
 
-UPSERTS = {"postgresql": postgresql_insert, "sqlite": sqlite_insert}
+UPSERTS: dict[str, Callable[[type[ActiveModel]], PostgresqlInsert | SqliteInsert]] = {
+    "postgresql": postgresql_insert,
+    "sqlite": sqlite_insert,
+}
 
 
 def active_out(*, db: Session, robot_id: int) -> ActiveModelOut:

@@ -186,9 +186,10 @@ def build_model(db: Session, row: ErrorModelRow, ts: TrainingSet) -> Compensator
 
 
 def _campaign_rows(db: Session, campaign_ids: list[int]) -> list[Campaign]:
-    rows = [db.get(Campaign, cid) for cid in campaign_ids]
-    assert all(r is not None for r in rows)
-    return rows  # type: ignore[return-value]
+    found = [db.get(Campaign, cid) for cid in campaign_ids]
+    rows = [r for r in found if r is not None]
+    assert len(rows) == len(found)
+    return rows
 
 
 FIT_SHARE = 0.3

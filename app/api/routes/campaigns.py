@@ -114,10 +114,11 @@ def _store_upload(
     campaign_id: PathId,
     ctype: str,
     raw: bytes,
-    frame: str | None,
+    frame: Literal["world", "base"] | None,
     angle_unit: str,
     max_points: int,
 ) -> UploadResult:
+    extras: dict[str, Any]
     if ctype == "application/json":
         body = _validated_upload(raw)
         joints, pts, labels = service.parse_json(body, max_points=max_points)
@@ -129,7 +130,7 @@ def _store_upload(
         except UnicodeDecodeError:
             raise ProblemError(422, "CSV body is not UTF-8 text") from None
         joints, pts, labels = service.parse_csv(text, angle_unit=angle_unit, max_points=max_points)
-        extras: dict[str, Any] = {}
+        extras = {}
         use_frame = frame or "world"
     campaign = service.get_campaign(db=db, campaign_id=campaign_id, for_update=True)
     count = service.store_measurements(

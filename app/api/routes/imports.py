@@ -158,7 +158,9 @@ async def import_file(
             f"file as {', '.join(RAW_TYPES)} with ?format=",
         )
     if not fmt:  # name the field the client would set: the form's, or the query's
-        where = ["body", "format"] if ctype == "multipart/form-data" else ["query", "format"]
+        where: list[str | int] = (
+            ["body", "format"] if ctype == "multipart/form-data" else ["query", "format"]
+        )
         raise invalid(where, f"required: one of {list(service.FORMATS)} (or ?format=)")
     # parsing, registration and the bulk insert are blocking work: keep them off the event loop
     return await run_in_threadpool(

@@ -7,6 +7,7 @@ from fastapi import APIRouter
 
 from app.api.deps import HmiDep, PathId, SessionDep
 from app.errors import ProblemError
+from app.schemas.common import Pose
 from app.schemas.kinematics import FKOut, FKRequest, IKOut, IKRequest
 from app.services import kinematics as service
 from app.services.robots import get_robot
@@ -30,7 +31,7 @@ def fk(robot_id: PathId, body: FKRequest, db: SessionDep, _: HmiDep) -> FKOut:
             "the tool translation or the joints are out of any physical range",
             errors=[{"loc": loc, "msg": "too large: the result is not finite"}],
         )
-    return FKOut(poses=[dict(zip("xyzabc", p, strict=True)) for p in out.tolist()])
+    return FKOut(poses=[Pose.from_list(p) for p in out.tolist()])
 
 
 @router.post("/{robot_id}/ik", response_model=IKOut)
