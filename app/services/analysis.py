@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session
 
-from app.analysis.semivariogram import SemivariogramResult, campaign_semivariogram
+from app.analysis.semivariogram import Axis, SemivariogramResult, campaign_semivariogram
 from app.analysis.tcp_uncertainty import tcp_uncertainty_png, tcp_uncertainty_study
 from app.db.models import (
     AnalysisJob,
@@ -41,7 +41,7 @@ MAX_AUDIT_ENTRIES = 20_000
 
 
 def semivariogram(
-    *, db: Session, campaign_id: int, axis: str, bins: int
+    *, db: Session, campaign_id: int, axis: Axis, bins: int
 ) -> tuple[Campaign, SemivariogramResult]:
     """The campaign's error semivariogram over joint distance (404 unknown campaign, 409 when
     its points cannot make one: fewer than 2, or all at the same configuration)."""
@@ -57,7 +57,7 @@ def semivariogram(
             409, f"campaign {campaign_id}: every point has the same joints (no joint distances)"
         )
     try:
-        result = campaign_semivariogram(data["joints"], data["error"], axis, bins)  # type: ignore[arg-type]
+        result = campaign_semivariogram(data["joints"], data["error"], axis, bins)
     except ValueError as exc:
         raise ProblemError(409, f"campaign {campaign_id}: {exc}") from None
     return campaign, result

@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import ValidationError
@@ -26,6 +26,7 @@ from app.schemas.common import has_control_characters
 from app.schemas.imports import (
     SERVICE_OPTION_KEYS,
     ImportColumns,
+    ImportFormat,
     ImportResult,
     ImportServiceOptions,
     ImportTimings,
@@ -34,14 +35,14 @@ from app.schemas.imports import (
 from app.services import campaigns as campaign_service
 from app.services import robots as robot_service
 
-FORMATS = ("ipa", "spatial-analyzer", "generic-csv")
+FORMATS: tuple[ImportFormat, ...] = ("ipa", "spatial-analyzer", "generic-csv")
 
 
 @dataclass(frozen=True)
 class ImportPlan:
     """What the service does with an import, decided from the options and the campaign."""
 
-    frame: str
+    frame: Literal["world", "base"]
     register: RegisterOptions | None
 
 
@@ -250,7 +251,8 @@ def import_file(
 ) -> ImportResult:
     """Parse ``data`` in ``format``, register when asked (or when the campaign has no base
     frame), store every point; nothing is stored when anything fails. The caller commits."""
-    if format not in FORMATS:
+    fmt = next((f for f in FORMATS if f == format), None)
+    if fmt is None:
         raise invalid(["query", "format"], f"unknown import format {format!r}; one of {FORMATS}")
     if campaign.archived:
         raise ProblemError(409, f"campaign {campaign.id} is archived")
@@ -310,8 +312,8 @@ def import_file(
     return ImportResult(
         count=count,
         total=campaign.point_count,
-        format=format,  # type: ignore[arg-type]
-        frame=what.frame,  # type: ignore[arg-type]
+        format=fmt,
+        frame=what.frame,
         columns=ImportColumns(
             orientation=pts.measured_abc_deg is not None,
             std=pts.measured_std_mm is not None,

@@ -30,7 +30,7 @@ import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -67,7 +67,7 @@ class ExchangeResult:
 
     values: dict[int, float]
     layout: RBlockLayout
-    outcome: str
+    outcome: Literal["ok", "refused", "protocol_error", "error"]
     code: str | None
     detail: str
     seq: int
@@ -190,9 +190,9 @@ def exchange_block(
     """The R block answered (module doc: the exchange policy); ``prepared()`` gives the
     active model's preparation (or raises the refusal that becomes the block's code)."""
     try:
-        req = rparams.decode_request(lay, block)  # type: ignore[arg-type]
+        req = rparams.decode_request(lay, block)
     except rparams.PcsProtocolError as exc:
-        epoch, seq = rparams.request_id_of(lay, block)  # type: ignore[arg-type]
+        epoch, seq = rparams.request_id_of(lay, block)
         refusal = rparams.encode_refusal(lay, None, exc.code, seq=seq, epoch=epoch)
         return ExchangeResult(
             values=dict(rparams.write_order(lay, refusal)),
@@ -400,22 +400,22 @@ def compensate_program(
     )
     lines = []
     for rep in rr.lines:
-        out = answers.get(rep.line_no) if rep.status == "rewritten" else None
-        corr = None if out is None else [float(v) for v in out["correction"]]
+        ans = answers.get(rep.line_no) if rep.status == "rewritten" else None
+        corr = None if ans is None else [float(v) for v in ans["correction"]]
         line = program.line(rep.line_no)
         warnings = list(rep.warnings)
         configuration = None if rep.configuration is None else dict(rep.configuration)
-        if out is not None:
+        if ans is not None:
             # the configuration the line was solved in: the one to command
             configuration = {
                 **(configuration or {}),
-                "solved_status": out["status"],
-                "solved_turn": out["turn"],
+                "solved_status": ans["status"],
+                "solved_turn": ans["turn"],
             }
             if (rep.configuration or {}).get("source") == "unknown":
                 warnings.append(
-                    f"no STAT/TU programmed before this block: solved in S={out['status']} "
-                    f"T={out['turn']} (the branch nearest the model's training data); "
+                    f"no STAT/TU programmed before this block: solved in S={ans['status']} "
+                    f"T={ans['turn']} (the branch nearest the model's training data); "
                     "program STAT/TU to state the configuration"
                 )
         lines.append(
@@ -424,7 +424,7 @@ def compensate_program(
                 block_number=line.block_number,
                 point_id=rep.point_id,
                 status=rep.status,
-                region=None if out is None else out.get("region"),
+                region=None if ans is None else ans.get("region"),
                 correction=corr,
                 correction_mm=None if corr is None else float(np.linalg.norm(corr)),
                 rotation_deg=rep.rotation_deg,

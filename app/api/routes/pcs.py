@@ -106,7 +106,7 @@ async def exchange(
     return ExchangeOut(
         r=res.as_json(),
         handshake=res.handshake,
-        outcome=res.outcome,  # type: ignore[arg-type]
+        outcome=res.outcome,
         code=res.code,
         detail=res.detail,
         seq=res.seq,

@@ -292,9 +292,11 @@ class AuditSpool:
         try:
             if seg is None or seg.size >= self.segment_bytes:
                 seg = self._new_segment()
-            n = os.write(seg.wfd, line)  # type: ignore[arg-type]
+            fd = seg.wfd
+            assert fd is not None  # the current segment is open for appending
+            n = os.write(fd, line)
             while n < len(line):  # a short write: a full disk, the next write says why
-                n += os.write(seg.wfd, line[n:])  # type: ignore[arg-type]
+                n += os.write(fd, line[n:])
         except OSError as exc:
             self.disk_errors += 1
             if self.disk_errors == 1 or self.disk_errors % 10_000 == 0:
@@ -593,8 +595,10 @@ class AuditSpool:
     @staticmethod
     def _skip_line(seg: _Segment, off: int, end: int) -> int:
         """The offset just past the next newline at or after ``off`` (or ``end``)."""
+        fd = seg.rfd
+        assert fd is not None  # the caller opened it to read the line's start
         while off < end:
-            data = os.pread(seg.rfd, min(READ_CHUNK_BYTES, end - off), off)  # type: ignore[arg-type]
+            data = os.pread(fd, min(READ_CHUNK_BYTES, end - off), off)
             if not data:
                 return end
             i = data.find(b"\n")
