@@ -28,9 +28,13 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+RValues = Mapping[Any, object] | Sequence[object]
+"""An R block as read: ``{index: value}`` (int or "R<n>" keys) or values by index."""
 
 LAYOUT_VERSION = 2
 
@@ -429,9 +433,7 @@ def _as_float(n: int, v: object) -> float:
         return math.inf
 
 
-def _normalise(
-    layout: RBlockLayout, values: Mapping[object, object] | Sequence[object]
-) -> dict[int, float]:
+def _normalise(layout: RBlockLayout, values: RValues) -> dict[int, float]:
     """{R number: float} from a mapping (int or str keys: 100, "100", "R100", "R[100]") or a
     sequence whose element 0 is R[base]. A None value (an HMI that could not read the slot)
     counts as not sent."""
@@ -489,9 +491,7 @@ def _joined(ns: Sequence[int]) -> str:
     return "R" + ", R".join(map(str, ns))
 
 
-def decode_request(
-    layout: RBlockLayout, values: Mapping[object, object] | Sequence[object]
-) -> PcsRequest:
+def decode_request(layout: RBlockLayout, values: RValues) -> PcsRequest:
     """Validate and decode the block as the HMI (or the bridge) read it.
 
     Raises :class:`PcsProtocolError` (its ``handshake_value`` is what to write back), checked
@@ -572,9 +572,7 @@ def decode_request(
     )
 
 
-def request_id_of(
-    layout: RBlockLayout, values: Mapping[object, object] | Sequence[object]
-) -> tuple[int, int]:
+def request_id_of(layout: RBlockLayout, values: RValues) -> tuple[int, int]:
     """Best-effort (epoch, sequence) of a block, for echoing them in an error answer; -1 for
     what the block does not carry usably."""
     try:
@@ -592,14 +590,12 @@ def request_id_of(
     return get(layout.epoch), get(layout.sequence)
 
 
-def sequence_of(layout: RBlockLayout, values: Mapping[object, object] | Sequence[object]) -> int:
+def sequence_of(layout: RBlockLayout, values: RValues) -> int:
     """Best-effort sequence counter of a block; -1 if it carries no usable one."""
     return request_id_of(layout, values)[1]
 
 
-def request_values(
-    layout: RBlockLayout, values: Mapping[object, object] | Sequence[object]
-) -> tuple[float | str | None, ...]:
+def request_values(layout: RBlockLayout, values: RValues) -> tuple[float | str | None, ...]:
     """The request part as a comparable tuple (:attr:`RBlockLayout.request_indices` order;
     None for a slot not sent, ``"nan"`` for NaN so that equal reads compare equal). Two reads
     of the NC's block are the same request exactly when these tuples are equal."""
