@@ -6,8 +6,9 @@ Step 1 identifies DH/base/tool corrections exactly as the ``kinematic`` kind doe
 captures everywhere in the workspace with a few dozen parameters. Step 2 fits the residual
 errors ``r = measured - identified FK = e - e_kin`` ({B}, mm), which hold what no rigid
 geometry explains (gravity compliance, gear transmission errors, thermal drift, noise), with
-a ``residual_model``: ``kriging`` (default; joint-space ordinary kriging, Li et al. 2023, Sec. 2.1)
-or ``idw``. The prediction is the sum
+a ``residual_model``: ``kriging`` (default; joint-space ordinary kriging, Li et al. 2023, Sec. 2.1),
+``idw`` or ``gp-ard`` (a GP with one length scale per joint and error axis,
+:mod:`app.compensation.gp`). The prediction is the sum
 
     e(q) = [p_identified(q) - p_nominal(q)] + r_hat(q).
 
@@ -66,12 +67,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from app.compensation import kernels
 from app.compensation.base import ErrorModel, ModelParamError, Param, choice_param
+from app.compensation.gp import GPModel
 from app.compensation.idw import IDWModel
 from app.compensation.kinematic import KINEMATIC_PARAMS, _bool_param, _NeedsKinematics
 from app.compensation.kriging import KrigingModel
 from app.kinematics.dh import RobotKinematics
 
-RESIDUAL_MODELS: dict[str, type[ErrorModel]] = {"kriging": KrigingModel, "idw": IDWModel}
+RESIDUAL_MODELS: dict[str, type[ErrorModel]] = {
+    "kriging": KrigingModel,
+    "idw": IDWModel,
+    "gp-ard": GPModel,
+}
 _RESIDUAL_KEY = "residual_artifact"
 MIN_REGION_SAMPLES = 10
 """Fewest samples a region needs for a residual model of its own."""

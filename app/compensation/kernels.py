@@ -131,6 +131,51 @@ def kriging_predict(
 
 
 @njit(cache=True, fastmath=_FAST)
+def _gp_ard_row(
+    XT_train: NDArray[np.float64],
+    x: NDArray[np.float64],
+    inv_len: NDArray[np.float64],
+    a_rho: NDArray[np.float64],
+    a_mu: NDArray[np.float64],
+    h: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    """One query x (d,) of the anisotropic (ARD) gaussian predictor into out (k,): per axis a,
+    ``a_mu[a] + sum_i exp(-sum_j ((x_j - XT_train[j, i]) * inv_len[a, j])^2) * a_rho[a, i]``;
+    h (n,) is scratch."""
+    d, n = XT_train.shape
+    for a in range(a_mu.shape[0]):
+        for i in range(n):
+            h[i] = 0.0
+        for j in range(d):
+            xj, s = x[j], inv_len[a, j]
+            for i in range(n):
+                t = (XT_train[j, i] - xj) * s
+                h[i] += t * t
+        w, acc = a_rho[a], 0.0
+        for i in range(n):
+            acc += exp_nonpositive(-h[i]) * w[i]
+        out[a] = acc + a_mu[a]
+
+
+@njit(cache=True)
+def gp_ard_predict(
+    XT_train: NDArray[np.float64],
+    X: NDArray[np.float64],
+    inv_len: NDArray[np.float64],
+    a_rho: NDArray[np.float64],
+    a_mu: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Anisotropic gaussian dual-form predictor (m, k) at queries X (m, d) from the samples as
+    columns of XT_train (d, n), ``inv_len`` (k, d) per axis and input (:func:`_gp_ard_row`)."""
+    out = np.empty((X.shape[0], a_mu.shape[0]))
+    h = np.empty(XT_train.shape[1])
+    for r in range(X.shape[0]):
+        _gp_ard_row(XT_train, X[r], inv_len, a_rho, a_mu, h, out[r])
+    return out
+
+
+@njit(cache=True, fastmath=_FAST)
 def _nearest(
     XT_train: NDArray[np.float64], x: NDArray[np.float64], h: NDArray[np.float64]
 ) -> float:

@@ -9,6 +9,7 @@ from numpy.typing import ArrayLike
 
 from app.compensation.base import Compensator, ErrorModel, ModelFormatError, ModelParamError
 from app.compensation.elm import ELMModel
+from app.compensation.gp import GPModel
 from app.compensation.hybrid import HybridErrorModel
 from app.compensation.idw import IDWModel
 from app.compensation.kinematic import KinematicErrorModel
@@ -21,6 +22,7 @@ MODEL_KINDS: dict[str, type[ErrorModel] | type[RegionalKrigingModel]] = {
     cls.kind: cls
     for cls in (
         KrigingModel,
+        GPModel,
         ELMModel,
         IDWModel,
         KinematicErrorModel,

@@ -62,6 +62,7 @@ def _warm_up() -> float:
     comp_kernels.kriging_predict(
         X.T.copy(), X, np.zeros(3, dtype=np.int64), np.ones(3), np.ones((3, 2)), np.zeros(3)
     )
+    comp_kernels.gp_ard_predict(X.T.copy(), X, np.ones((3, 6)), np.ones((3, 2)), np.zeros(3))
     comp_kernels.nearest_distance(X.T.copy(), X)
     comp_kernels.elm_predict(X[:, :3], np.zeros(3), np.ones(3), np.ones((3, 2)), np.ones(2),
                              np.ones((2, 3)), 0)  # fmt: skip
