@@ -53,20 +53,26 @@ filled in).
 The residual model may use its own ``input`` (joints, xyz or auto): its xyz input at
 prediction is the nominal FK of the stored nominal robot and tool.
 
+``residual_model="auto"`` chooses the residual among gp-ard, kriging and IDW (each with its
+own defaults) by the mean held-out residual on a seeded ``residual_holdout`` share (default
+0.2) of the training samples; ``diagnostics["residual_selection"]`` records the choice and
+every candidate's holdout scores (see :meth:`HybridErrorModel._select_residual`).
+
 Artifact: the kinematic arrays plus the residual model's own artifact bytes (an npz inside the
 npz, as a uint8 array: still no pickle).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from app.compensation import kernels
-from app.compensation.base import ErrorModel, ModelParamError, Param, choice_param
+from app.compensation.base import ErrorModel, ModelParamError, Param, choice_param, float_param
 from app.compensation.gp import GPModel
 from app.compensation.idw import IDWModel
 from app.compensation.kinematic import KINEMATIC_PARAMS, _bool_param, _NeedsKinematics
@@ -78,6 +84,8 @@ RESIDUAL_MODELS: dict[str, type[ErrorModel]] = {
     "idw": IDWModel,
     "gp-ard": GPModel,
 }
+AUTO_CANDIDATES = ("gp-ard", "kriging", "idw")
+"""Residual kinds ``residual_model="auto"`` compares, in this order (ties go to the first)."""
 _RESIDUAL_KEY = "residual_artifact"
 MIN_REGION_SAMPLES = 10
 """Fewest samples a region needs for a residual model of its own."""
@@ -99,7 +107,14 @@ class HybridErrorModel(_NeedsKinematics):
     PARAMS: ClassVar[dict[str, Param]] = {
         **KINEMATIC_PARAMS,
         "residual_model": Param(
-            "kriging", choice_param(*RESIDUAL_MODELS), "model of the residual after kinematics"
+            "kriging",
+            choice_param(*RESIDUAL_MODELS, "auto"),
+            "model of the residual after kinematics; auto: chosen on a holdout of the training set",
+        ),
+        "residual_holdout": Param(
+            0.2,
+            float_param(0.05, 0.5),
+            "share of the training samples held out to choose the residual (auto)",
         ),
         "residual_params": Param(
             {}, _residual_params, "parameters of the residual model (its own defaults otherwise)"
@@ -118,11 +133,17 @@ class HybridErrorModel(_NeedsKinematics):
         kinematics: tuple[RobotKinematics, ArrayLike] | None = None,
     ) -> None:
         super().__init__(params, kinematics=kinematics)
-        cls = RESIDUAL_MODELS[self.params["residual_model"]]
-        try:
-            self.params["residual_params"] = cls(self.params["residual_params"]).params
-        except ModelParamError as exc:
-            raise ModelParamError(f"residual_params.{exc.field}", exc.reason) from None
+        if self.params["residual_model"] == "auto":
+            if self.params["residual_params"]:
+                raise ModelParamError(
+                    "residual_params", "must be empty with residual_model auto (own defaults)"
+                )
+        else:
+            cls = RESIDUAL_MODELS[self.params["residual_model"]]
+            try:
+                self.params["residual_params"] = cls(self.params["residual_params"]).params
+            except ModelParamError as exc:
+                raise ModelParamError(f"residual_params.{exc.field}", exc.reason) from None
         self.residuals: list[ErrorModel] = []
         """One residual model, or one per region (``residual_regions``)."""
         self.residual_regions: list[int] | None = None
@@ -136,7 +157,8 @@ class HybridErrorModel(_NeedsKinematics):
         return self.residuals[0]
 
     def min_samples(self) -> int:
-        return max(super().min_samples(), 3)
+        # auto: a holdout of at least one sample and three left to fit each candidate
+        return max(super().min_samples(), 5 if self.params["residual_model"] == "auto" else 3)
 
     def _groups(self, n: int) -> tuple[list[int] | None, NDArray[np.int64]]:
         """(region ids, group index per sample) of the per-region residuals, or (None, zeros)
@@ -162,13 +184,68 @@ class HybridErrorModel(_NeedsKinematics):
         self._identify(X, errors_mm)
         assert self.identified is not None and self._fit_xyz is not None
         residual = errors_mm - self.identified.error(X)
-        cls = RESIDUAL_MODELS[self.params["residual_model"]]
         self.residual_regions, self._sample_group = self._groups(len(X))
+        if self.params["residual_model"] == "auto":
+            make, selection = self._select_residual(X, self._fit_xyz, residual)
+        else:
+            cls = RESIDUAL_MODELS[self.params["residual_model"]]
+
+            def make() -> ErrorModel:
+                return cls(self.params["residual_params"])
+
+            selection = None
         self.residuals = [
-            cls(self.params["residual_params"]).fit(X[idx], self._fit_xyz[idx], residual[idx])
-            for idx in self._group_indices()
+            make().fit(X[idx], self._fit_xyz[idx], residual[idx]) for idx in self._group_indices()
         ]
         self.diagnostics["residual"] = self._residual_diagnostics(residual)
+        if selection is not None:
+            self.diagnostics["residual_selection"] = selection
+
+    def _select_residual(
+        self, X: NDArray[np.float64], xyz: NDArray[np.float64], residual: NDArray[np.float64]
+    ) -> tuple[Callable[[], ErrorModel], dict[str, Any]]:
+        """The residual kind of AUTO_CANDIDATES with the lowest mean held-out |r - r_hat| (mm):
+        each is fitted (own defaults) on the training samples less a seeded random
+        ``residual_holdout`` share and scored on that share; the winner is then refitted on
+        every sample (a gp-ard winner keeps the hyper-parameters of its holdout fit, so the
+        marginal-likelihood search runs once). One holdout, not k folds: the kriging and GP
+        fits factorize n x n systems, k of them would multiply the training time by k.
+        Returns (a factory of the unfitted winner, the selection record)."""
+        n = len(X)
+        perm = np.random.default_rng(0).permutation(n)
+        n_out = max(1, round(self.params["residual_holdout"] * n))
+        out, keep = np.sort(perm[:n_out]), np.sort(perm[n_out:])
+        scores: dict[str, dict[str, float]] = {}
+        fitted: dict[str, ErrorModel] = {}
+        for kind in AUTO_CANDIDATES:
+            t0 = time.perf_counter()
+            model = RESIDUAL_MODELS[kind]().fit(X[keep], xyz[keep], residual[keep])
+            d = np.linalg.norm(model.predict(X[out], xyz[out]) - residual[out], axis=1)
+            scores[kind] = {
+                "holdout_mean_mm": float(d.mean()),
+                "holdout_rms_mm": float(np.sqrt(np.mean(d**2))),
+                "holdout_max_mm": float(d.max()),
+                "fit_s": time.perf_counter() - t0,
+            }
+            fitted[kind] = model
+        chosen = min(AUTO_CANDIDATES, key=lambda k: scores[k]["holdout_mean_mm"])
+        winner = fitted[chosen]
+
+        def make() -> ErrorModel:
+            model = RESIDUAL_MODELS[chosen]()
+            if isinstance(model, GPModel) and isinstance(winner, GPModel):
+                model.reuse_hyperparameters(winner)
+            return model
+
+        record = {
+            "chosen": chosen,
+            "criterion": "mean |residual - prediction| on a holdout, mm",
+            "n_holdout": n_out,
+            "n_fit": n - n_out,
+            "seed": 0,
+            "scores": scores,
+        }
+        return make, record
 
     def _group_indices(self) -> list[NDArray[np.int64]]:
         k = 1 if self.residual_regions is None else len(self.residual_regions)

@@ -114,3 +114,27 @@ def test_hybrid_with_gp_residual(field) -> None:
     back = load_model(model.to_bytes())
     qt, pt, _ = field.sample(20, seed=10)
     np.testing.assert_array_equal(back.predict(qt, pt), model.predict(qt, pt))
+
+
+def test_hybrid_auto_residual_reports_its_choice(field) -> None:
+    from app.compensation import ModelParamError
+
+    q, p, e = field.sample(150, seed=11, noise_mm=0.01)
+    model = create_model(
+        "hybrid", {"residual_model": "auto"}, kinematics=(field.nominal, field.tool)
+    ).fit(q, p, e)
+    sel = model.diagnostics["residual_selection"]
+    assert set(sel["scores"]) == {"gp-ard", "kriging", "idw"}
+    best = min(sel["scores"], key=lambda k: sel["scores"][k]["holdout_mean_mm"])
+    assert sel["chosen"] == best == model.diagnostics["residual"]["kind"]
+    assert sel["n_holdout"] == 30 and sel["n_fit"] == 120
+    back = load_model(model.to_bytes())
+    qt, pt, _ = field.sample(20, seed=12)
+    np.testing.assert_array_equal(back.predict(qt, pt), model.predict(qt, pt))
+    with pytest.raises(ModelParamError) as exc:
+        create_model(
+            "hybrid",
+            {"residual_model": "auto", "residual_params": {"neighbours": 3}},
+            kinematics=(field.nominal, field.tool),
+        )
+    assert exc.value.field == "residual_params"
