@@ -5405,6 +5405,13 @@ components:
         iterations:
           type: integer
           title: Iterations
+        fixed_point_residual_mm:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Fixed Point Residual Mm
+          description: '|c + e(q(c)) - p| (mm) when the fixed point did not converge to its tolerance
+            and its best iterate (residual <= 0.01 mm) was answered; absent otherwise'
         warnings:
           items:
             type: string

@@ -69,6 +69,11 @@ from app.kinematics.model import KinematicModel
 
 TOL_MM = 1e-4
 MAX_ITER = 30
+ACCEPT_MM = 0.01
+"""Largest residual |c + e(q(c)) - p| (mm) of the best iterate answered when the fixed point
+did not converge to TOL_MM in MAX_ITER iterations (reported as ``fixed_point_residual_mm``)."""
+MIN_DAMPING = 0.125
+"""Smallest step factor of the damped fixed point (:func:`_fixed_point`)."""
 
 
 class RefusalError(Exception):
@@ -450,25 +455,43 @@ def abc_near(R: NDArray[np.float64], ref_abc: Sequence[float]) -> list[float]:
 
 def _fixed_point(
     rt: SolverRoute, ik: FixedOrientationIK, p: NDArray[np.float64], q: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]:
-    """``c + e(q(c)) = p`` from ``q = q(p)``: (command c, its joints, last e, iterations);
-    raises IKError or RefusalError (not_converged)."""
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int, float | None]:
+    """``c + e(q(c)) = p`` from ``q = q(p)``: (command c, its joints, last e, iterations, the
+    residual ``|c + e - p|`` mm when the best iterate was accepted, else None); raises
+    IKError or RefusalError (not_converged).
+
+    The step is ``c <- c + lam (p - e(q(c)) - c)``: ``lam = 1`` (the plain fixed point) while
+    the residual shrinks, halved (down to ``MIN_DAMPING``) at each iteration where it grew, as
+    a rough or discontinuous model makes the plain iteration cycle. Without convergence in
+    ``MAX_ITER`` the best iterate is answered when its residual is at most ``ACCEPT_MM``."""
     c = p
     step = math.inf
+    lam, prev = 1.0, math.inf
+    best: tuple[float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int] | None
+    best = None
     for iterations in range(1, MAX_ITER + 1):
         if iterations > 1 and rt.reads_joints:
             q = ik.solve_near(c, q)
         e = rt.model.predict_one(q, c)
-        c_new = p - e
-        d = c_new - c
-        step = math.sqrt(float(d @ d))
-        c = c_new
+        d = p - e - c
+        step = math.sqrt(float(d @ d))  # the residual |c + e(q(c)) - p| of this iterate
+        if best is None or step < best[0]:
+            best = (step, c, q, e, iterations)
         if step < TOL_MM:
+            c = p - e
             break
+        if step > prev:
+            lam = max(0.5 * lam, MIN_DAMPING)
+        prev = step
+        c = c + lam * d if lam != 1.0 else p - e
     else:
-        raise _not_converged(step)
+        assert best is not None
+        residual, c, q, e, iterations = best
+        if residual > ACCEPT_MM:
+            raise _not_converged(residual)
+        return c, ik.solve_near(c, q), e, iterations, residual
     # joints of the final command (the loop solved q for an earlier c)
-    return c, ik.solve_near(c, q), e, iterations
+    return c, ik.solve_near(c, q), e, iterations, None
 
 
 def _fixed_point_compiled(
@@ -481,12 +504,10 @@ def _fixed_point_compiled(
     consts = ik.compiled
     if predictor is None or consts is None:
         return None
-    status, c, q, e, iterations, step, dist = comp_kernels.fixed_point_kriging(
+    status, c, q, e, iterations, _step, dist = comp_kernels.fixed_point_kriging(
         *consts, p, q, *predictor, TOL_MM, MAX_ITER, NEAR_MAX_MOVE_DEG, REFINE_TOL_MM, ik.sin_tol
     )
-    if status == comp_kernels.FP_NOT_CONVERGED:
-        raise _not_converged(step)
-    if status != comp_kernels.FP_OK:
+    if status != comp_kernels.FP_OK:  # not converged: the general loop damps or refuses
         return None
     return c, q, e, iterations, dist
 
@@ -508,10 +529,11 @@ def solve_one(plan: Plan, pose: Sequence[float], hint: Hint = NO_HINT) -> dict[s
     try:
         ik = FixedOrientationIK(plan.kin, TD, rt.Tm)  # TD's orientation at every c
         fused = _fixed_point_compiled(rt, ik, p, q)
+        residual = None
         if fused is not None:
             c, q, e, iterations, dist = fused
         else:
-            c, q, e, iterations = _fixed_point(rt, ik, p, q)
+            c, q, e, iterations, residual = _fixed_point(rt, ik, p, q)
             dist = rt.model.extrapolation_distance_one(q, c)
     except IKError as exc:
         raise _ik_refusal(exc) from None
@@ -546,6 +568,8 @@ def solve_one(plan: Plan, pose: Sequence[float], hint: Hint = NO_HINT) -> dict[s
         "turn": turn,
         "iterations": iterations,
     }
+    if residual is not None:
+        out["fixed_point_residual_mm"] = residual
     if rt.tool_change_pose is not None:
         out["tool_change"] = dict(rt.tool_change_pose)
     if rt.region is not None:
@@ -649,16 +673,23 @@ def _initial_batch(b: _Batch, hints: Sequence[Hint]) -> NDArray[np.float64]:
     return q0
 
 
-def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64]) -> None:
-    """The fixed point for the poses of one route group, vectorised; fills ``b.out``."""
-    plan, rt = b.plan, b.rt
+def _batch_fixed_point(
+    b: _Batch, q: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64], NDArray[np.bool_], NDArray]:
+    """The damped fixed point of :func:`_fixed_point` for the live rows of ``b`` from joints
+    ``q`` (updated in place): (c, e, iterations, accepted best iterate, its residual mm);
+    refuses the rows that neither converge nor reach ACCEPT_MM."""
+    rt = b.rt
     n = len(b.rows)
-    q = _initial_batch(b, hints)
     c = b.p.copy()
     e = np.zeros((n, 3))
     iters = np.zeros(n, dtype=np.int64)
     step = np.full(n, np.inf)
     active = b.alive.copy()  # not yet converged
+    # the damped step and the best iterate of _fixed_point, per pose
+    lam, prev = np.ones(n), np.full(n, np.inf)
+    best_r, best_c, best_e = np.full(n, np.inf), c.copy(), e.copy()
+    best_it = np.zeros(n, dtype=np.int64)
     for it in range(1, MAX_ITER + 1):
         sel = np.flatnonzero(active & b.alive)
         if sel.size == 0:
@@ -670,12 +701,34 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
             if sel.size == 0:
                 break
         e_new = np.asarray(rt.model.predict(q[sel], c[sel]), dtype=float).reshape(-1, 3)
-        c_new = b.p[sel] - e_new
-        step[sel] = np.linalg.norm(c_new - c[sel], axis=1)
+        d = b.p[sel] - e_new - c[sel]
+        r = np.linalg.norm(d, axis=1)
+        improved = r < best_r[sel]
+        better = sel[improved]
+        best_r[better], best_c[better] = r[improved], c[better]
+        best_e[better], best_it[better] = e_new[improved], it
+        step[sel] = r
+        grown = sel[r > prev[sel]]
+        lam[grown] = np.maximum(0.5 * lam[grown], MIN_DAMPING)
+        prev[sel] = r
+        plain = (r < TOL_MM) | (lam[sel] == 1.0)
+        c_new = np.where(plain[:, None], b.p[sel] - e_new, c[sel] + lam[sel, None] * d)
         c[sel], e[sel], iters[sel] = c_new, e_new, it
-        active[sel[step[sel] < TOL_MM]] = False
+        active[sel[r < TOL_MM]] = False
+    accepted = np.zeros(n, dtype=bool)
     for i in np.flatnonzero(active & b.alive):
-        b.refuse(int(i), _not_converged(float(step[i])))
+        if best_r[i] <= ACCEPT_MM:  # the best iterate, as _fixed_point answers it
+            c[i], e[i], iters[i], accepted[i] = best_c[i], best_e[i], best_it[i], True
+        else:
+            b.refuse(int(i), _not_converged(float(best_r[i])))
+    return c, e, iters, accepted, best_r
+
+
+def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64]) -> None:
+    """The fixed point for the poses of one route group, vectorised; fills ``b.out``."""
+    plan, rt = b.plan, b.rt
+    q = _initial_batch(b, hints)
+    c, e, iters, accepted, best_r = _batch_fixed_point(b, q)
     sel = np.flatnonzero(b.alive)
     if sel.size == 0:
         return
@@ -699,6 +752,7 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
     corr_rows, e_rows, q_rows = corr.tolist(), e[sel].tolist(), q[sel].tolist()
     iter_rows, dist_rows, norm_rows = iters[sel].tolist(), dist.tolist(), norms.tolist()
     s_rows, t_rows = status.tolist(), turn.tolist()
+    accepted_rows, residual_rows = accepted[sel].tolist(), best_r[sel].tolist()
     trained = rt.configs.statuses
     for k, j in enumerate(b.rows[sel].tolist()):
         if s_rows[k] not in trained:
@@ -720,6 +774,8 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
             "turn": t_rows[k],
             "iterations": iter_rows[k],
         }
+        if accepted_rows[k]:
+            res["fixed_point_residual_mm"] = residual_rows[k]
         if rt.tool_change_pose is not None:
             res["tool_change"] = dict(rt.tool_change_pose)
         if rt.region is not None:

@@ -53,6 +53,11 @@ class CompensateOut(BaseModel):
     status: int = Field(description="KUKA S / 840D STAT bits of ``joints``")
     turn: int = Field(description="KUKA T / 840D TU bits of ``joints``")
     iterations: int
+    fixed_point_residual_mm: float | None = Field(
+        None,
+        description="|c + e(q(c)) - p| (mm) when the fixed point did not converge to its "
+        "tolerance and its best iterate (residual <= 0.01 mm) was answered; absent otherwise",
+    )
     warnings: list[str] = Field(
         default_factory=list, description="e.g. the active model is stale (its reasons)"
     )

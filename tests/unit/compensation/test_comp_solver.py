@@ -101,3 +101,57 @@ def test_batch_answers_as_the_single_path():
         np.testing.assert_allclose(b["joints"], one["joints"], atol=1e-9)
         np.testing.assert_allclose(b["correction"], one["correction"], atol=1e-9)
         assert b["iterations"] == one["iterations"]
+
+
+def _rough_idw(weights: str) -> tuple[Plan, list[list[float]]]:
+    """IDW on 2000 dense samples of the smooth field plus 0.3 mm noise per sample: a rough
+    model whose Shepard weights jump where the neighbour set changes."""
+    rng = np.random.default_rng(1)
+    q = CENTRE + rng.uniform(-4.0, 4.0, (2000, 6))
+    xyz = fk_dh(ROBOT, q, T0)[:, :3, 3]
+    err = _errors(q) + rng.normal(0.0, 0.3, (2000, 3))
+    model = create_model("idw", {"weights": weights}).fit(q, xyz, err)
+    plan = Plan.build(
+        kin=KIN, T0=T0, model=model, campaign_tool_T=T0, model_id=1, correction_limit_mm=None
+    )
+    qq = CENTRE + np.random.default_rng(2).uniform(-3.0, 3.0, (100, 6))
+    return plan, [poses.matrix_to_pose(T).tolist() for T in fk_dh(ROBOT, qq, T0)]
+
+
+def _residual(plan: Plan, pose: list[float], out: dict) -> float:
+    c = np.array([out["pose"][k] for k in "xyz"])
+    e = plan.routes[0].model.predict(np.array(out["joints"]), c)
+    return float(np.linalg.norm(c + e - np.array(pose[:3])))
+
+
+def test_idw_fixed_point_converges_with_continuous_weights():
+    """Reachable poses inside the data: the default (continuous) IDW converges everywhere,
+    on the single and the batch path; no answer needs the best-iterate acceptance."""
+    plan, queries = _rough_idw("continuous")
+    batch = solver.solve_batch(plan, queries)
+    for pose, b in zip(queries, batch, strict=True):
+        one = solver.solve_one(plan, pose, Hint(joints=CENTRE.tolist()))
+        assert "fixed_point_residual_mm" not in one
+        assert _residual(plan, pose, one) < solver.TOL_MM
+        assert isinstance(b, dict) and "fixed_point_residual_mm" not in b
+
+
+def test_rough_idw_best_iterate_is_answered_with_its_residual():
+    """Shepard weights make the plain iteration cycle between two neighbour sets on some of
+    these poses: the damped step and the best iterate answer them all (none not_converged),
+    each with |c + e(q(c)) - p| <= ACCEPT_MM, reported as fixed_point_residual_mm."""
+    plan, queries = _rough_idw("shepard")
+    accepted = 0
+    batch = solver.solve_batch(plan, queries)
+    for pose, b in zip(queries, batch, strict=True):
+        one = solver.solve_one(plan, pose, Hint(joints=CENTRE.tolist()))
+        assert isinstance(b, dict)
+        if "fixed_point_residual_mm" in one:
+            accepted += 1
+            r = _residual(plan, pose, one)
+            assert r == pytest.approx(one["fixed_point_residual_mm"], abs=1e-9)
+            assert solver.TOL_MM <= r <= solver.ACCEPT_MM
+            assert b["fixed_point_residual_mm"] == pytest.approx(r, abs=1e-9)
+        else:
+            assert _residual(plan, pose, one) < solver.TOL_MM
+    assert accepted >= 1
