@@ -27,7 +27,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from app.compensation.base import ErrorModel, Param, choice_param, float_param, int_param
+from app.compensation import kernels
+from app.compensation.base import (
+    _BRUTE_FORCE_MAX_QUERIES,
+    ErrorModel,
+    Param,
+    choice_param,
+    float_param,
+    int_param,
+)
 from app.kinematics.dh import RobotKinematics
 
 
@@ -63,9 +71,18 @@ class IDWModel(ErrorModel):
         self.diagnostics["power"] = self.params["power"]
 
     def _predict_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        k = min(self.params["neighbours"], len(self._values))
+        if len(X) <= _BRUTE_FORCE_MAX_QUERIES:  # the /compensate path: a compiled scan
+            return kernels.idw_predict(
+                self._XT_train,
+                np.ascontiguousarray(X),
+                self._values,
+                k,
+                float(self.params["power"]),
+                self.params["weights"] == "continuous",
+            )
         if self._knn is None:
             self._knn = cKDTree(self._X_train)
-        k = min(self.params["neighbours"], len(self._values))
         smooth = self.params["weights"] == "continuous" and k < len(self._values)
         d, idx = self._knn.query(X, k=k + 1 if smooth else k)
         d = d.reshape(len(X), -1)

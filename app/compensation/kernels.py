@@ -219,6 +219,67 @@ def nearest_index(XT_train: NDArray[np.float64], X: NDArray[np.float64]) -> NDAr
     return out
 
 
+@njit(cache=True)
+def idw_predict(
+    XT_train: NDArray[np.float64],
+    X: NDArray[np.float64],
+    values: NDArray[np.float64],
+    k: int,
+    power: float,
+    continuous: bool,
+) -> NDArray[np.float64]:
+    """IDW (m, c) at queries X (m, d) over the k nearest samples (columns of XT_train (d, n),
+    ``values`` (n, c)), by a brute-force scan (few queries: no k-d tree to build or query):
+    Shepard weights ``1 / d^p``, or with ``continuous`` (and k < n) ``((R - d) / (R d))^p``,
+    R the (k+1)-th nearest distance (Shepard's where those all vanish); a query at samples
+    (d = 0) takes the mean of the coincident ones among the k nearest. As
+    ``app.compensation.idw.IDWModel`` with its k-d tree, tested equal."""
+    n = XT_train.shape[1]
+    kk = k + 1 if continuous and k < n else k
+    out = np.zeros((X.shape[0], values.shape[1]))
+    h = np.empty(n)
+    bd = np.empty(kk)
+    bi = np.empty(kk, dtype=np.int64)
+    w = np.empty(k)
+    for r in range(X.shape[0]):
+        _sample_distances(XT_train, X[r], h)
+        m = 0  # insertion into the sorted kk nearest (stable: first of equals first)
+        for i in range(n):
+            hi = h[i]
+            if m == kk and hi >= bd[kk - 1]:
+                continue
+            j = m if m < kk else kk - 1
+            while j > 0 and bd[j - 1] > hi:
+                if j < kk:
+                    bd[j] = bd[j - 1]
+                    bi[j] = bi[j - 1]
+                j -= 1
+            bd[j] = hi
+            bi[j] = i
+            if m < kk:
+                m += 1
+        total = 0.0
+        if bd[0] == 0.0:
+            for j in range(k):
+                w[j] = 1.0 if bd[j] == 0.0 else 0.0
+                total += w[j]
+        else:
+            if kk > k:
+                R = bd[k]
+                for j in range(k):
+                    w[j] = (max(R - bd[j], 0.0) / R * (bd[0] / bd[j])) ** power
+                    total += w[j]
+            if total == 0.0:
+                for j in range(k):
+                    w[j] = (bd[0] / bd[j]) ** power
+                    total += w[j]
+        for j in range(k):
+            wj = w[j] / total
+            for c in range(values.shape[1]):
+                out[r, c] += wj * values[bi[j], c]
+    return out
+
+
 ACTIVATION_CODES = {"sigmoid": 0, "tanh": 1}
 """ELM activations as :func:`elm_predict` numbers them (``app.compensation.elm``)."""
 

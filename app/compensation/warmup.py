@@ -64,6 +64,7 @@ def _warm_up() -> float:
     )
     comp_kernels.gp_ard_predict(X.T.copy(), X, np.ones((3, 6)), np.ones((3, 2)), np.zeros(3))
     comp_kernels.nearest_distance(X.T.copy(), X)
+    comp_kernels.idw_predict(X.T.copy(), X, np.ones((2, 3)), 1, 2.0, True)
     comp_kernels.elm_predict(X[:, :3], np.zeros(3), np.ones(3), np.ones((3, 2)), np.ones(2),
                              np.ones((2, 3)), 0)  # fmt: skip
     fk_kernels.tcp_positions(fk_kernels.dh_table(preset.kinematics), np.eye(4), tool, q[None])

@@ -132,3 +132,18 @@ def test_old_artifacts_keep_shepard_weights(train) -> None:
     assert old.params["weights"] == "shepard"
     qt = q[:5] + 2.0
     np.testing.assert_array_equal(old.predict(qt, None), model.predict(qt, None))
+
+
+@pytest.mark.parametrize("weights", ["continuous", "shepard"])
+@pytest.mark.parametrize("k", [1, 8, 40])
+def test_compiled_scan_equals_the_kd_tree_path(train, weights: str, k: int) -> None:
+    """Up to 32 queries go through the compiled scan, more through the k-d tree: same
+    predictions, exact hits included."""
+    q, p, e = train
+    model = IDWModel({"neighbours": k, "weights": weights}).fit(q, p, e)
+    rng = np.random.default_rng(k)
+    qt = np.vstack([q[:3], q[rng.integers(0, len(q), 97)] + rng.normal(0, 4.0, (97, 6))])
+    tree = model.predict(qt, None)  # 100 queries
+    scan = np.vstack([model.predict(qt[i : i + 20], None) for i in range(0, 100, 20)])
+    np.testing.assert_allclose(scan, tree, rtol=1e-11, atol=1e-13)
+    np.testing.assert_array_equal(scan[:3], e[:3])
