@@ -189,15 +189,6 @@ class GPModel(ErrorModel):
         self._a_mu = np.zeros(3)
         self._a_rho = np.empty((3, 0))
         self._inv_len = np.empty((3, 0))
-        self._given: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None
-        self._given = None
-
-    def reuse_hyperparameters(self, other: GPModel) -> GPModel:
-        """Take the fitted ``other``'s length scales, signal and noise variances: the next
-        ``fit`` solves the weights only (the hybrid's residual selection refits its holdout
-        winner on every sample so). Returns self."""
-        self._given = (other.length_scales.copy(), other.signal_var.copy(), other.noise_var.copy())
-        return self
 
     def min_samples(self) -> int:
         return 3
@@ -220,11 +211,8 @@ class GPModel(ErrorModel):
         sel = np.sort(np.random.default_rng(0).choice(n, size=m, replace=False))
         mu = errors_mm.mean(axis=0)
         lengths = np.empty((3, d))
-        signal, noise, lml = np.empty(3), np.empty(3), np.full(3, math.nan)
-        if self._given is not None:
-            lengths, signal, noise = (v.copy() for v in self._given)
-            m = 0
-        for a in range(3 if self._given is None else 0):
+        signal, noise, lml = np.empty(3), np.empty(3), np.empty(3)
+        for a in range(3):
             ls, signal[a], noise[a], lml[a] = fit_hyperparameters(
                 X[sel] / std, errors_mm[sel, a] - mu[a], noise_floor=self.params["noise_floor_mm2"]
             )
@@ -234,7 +222,6 @@ class GPModel(ErrorModel):
         self.diagnostics["hyperparameters"] = {
             "method": "max marginal likelihood, ARD RBF + white noise",
             "n_subsample": m,
-            "reused": self._given is not None,
             "noise_floor_mm2": self.params["noise_floor_mm2"],
         }
         units = "deg" if self.input_space == "joints" else "std"

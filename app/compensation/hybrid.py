@@ -206,9 +206,10 @@ class HybridErrorModel(_NeedsKinematics):
     ) -> tuple[Callable[[], ErrorModel], dict[str, Any]]:
         """The residual kind of AUTO_CANDIDATES with the lowest mean held-out |r - r_hat| (mm):
         each is fitted (own defaults) on the training samples less a seeded random
-        ``residual_holdout`` share and scored on that share; the winner is then refitted on
-        every sample (a gp-ard winner keeps the hyper-parameters of its holdout fit, so the
-        marginal-likelihood search runs once). One holdout, not k folds: the kriging and GP
+        ``residual_holdout`` share and scored on that share; the winner is then fitted afresh
+        on every sample, exactly as ``residual_model=<winner>`` would be (a gp-ard winner that
+        kept its holdout fit's hyper-parameters was measured worse held out on the real UR10
+        planes split: docs/benchmarks.md). One holdout, not k folds: the kriging and GP
         fits factorize n x n systems, k of them would multiply the training time by k.
         Returns (a factory of the unfitted winner, the selection record)."""
         n = len(X)
@@ -216,7 +217,6 @@ class HybridErrorModel(_NeedsKinematics):
         n_out = max(1, round(self.params["residual_holdout"] * n))
         out, keep = np.sort(perm[:n_out]), np.sort(perm[n_out:])
         scores: dict[str, dict[str, float]] = {}
-        fitted: dict[str, ErrorModel] = {}
         for kind in AUTO_CANDIDATES:
             t0 = time.perf_counter()
             model = RESIDUAL_MODELS[kind]().fit(X[keep], xyz[keep], residual[keep])
@@ -227,15 +227,10 @@ class HybridErrorModel(_NeedsKinematics):
                 "holdout_max_mm": float(d.max()),
                 "fit_s": time.perf_counter() - t0,
             }
-            fitted[kind] = model
         chosen = min(AUTO_CANDIDATES, key=lambda k: scores[k]["holdout_mean_mm"])
-        winner = fitted[chosen]
 
         def make() -> ErrorModel:
-            model = RESIDUAL_MODELS[chosen]()
-            if isinstance(model, GPModel) and isinstance(winner, GPModel):
-                model.reuse_hyperparameters(winner)
-            return model
+            return RESIDUAL_MODELS[chosen]()
 
         record = {
             "chosen": chosen,
