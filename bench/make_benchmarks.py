@@ -373,6 +373,13 @@ SECTIONS: tuple[Section, ...] = (
         included_markdown("real_ipa.md"),
     ),
     Section(
+        "Anisotropic residuals on real data (IPA UR10)",
+        "bench/ipa_residuals.py",
+        "ROBOPCS_IPA_DATA=/path/to/ipa-ur10 python bench/ipa_residuals.py",
+        ("ipa_residuals.md", "ipa_residuals.json"),
+        included_markdown("ipa_residuals.md"),
+    ),
+    Section(
         "Real data in process (IPA UR10)",
         "bench/real_ipa.py",
         "ROBOPCS_IPA_DATA=/path/to/ipa-ur10 python bench/real_ipa.py --inprocess",

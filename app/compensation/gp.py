@@ -15,7 +15,7 @@ ARD length scales say which joints matter (reported in ``diagnostics["axes"]``).
 Hyper-parameters: maximum marginal likelihood (L-BFGS-B, scipy) on a seeded subsample of at
 most ``subsample`` training points (our likelihood and gradient, tested against scikit-learn's
 GaussianProcessRegressor with ``ConstantKernel * RBF(anisotropic) + WhiteKernel``; ours skips
-its (m, m, d) gradient tensor and runs in half the time), on inputs standardized by the
+its (m, m, d) gradient tensor), on inputs standardized by the
 training standard deviation (so the bounds are dimensionless); the length scales are
 reported back in input units.
 Weights: the dual system ``(K + n^2 I) a = z - mu`` (``mu`` the training mean of the axis) is
