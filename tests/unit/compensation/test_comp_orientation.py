@@ -28,7 +28,7 @@ from app.kinematics.dh import fk_dh
 from app.kinematics.model import KinematicModel
 
 TOOL_DELTA_DEG = np.array([0.3, -0.2, 0.25])  # the physical tool's rotation error, tool frame
-KINDS = ["kriging", "idw", "elm", "kinematic", "hybrid", "regional-kriging"]
+KINDS = ["kriging", "gp-ard", "idw", "elm", "kinematic", "hybrid", "regional-kriging"]
 
 
 def _omega(field, q: np.ndarray, tool_delta: np.ndarray | None = None) -> np.ndarray:

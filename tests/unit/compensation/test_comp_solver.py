@@ -49,7 +49,7 @@ def _queries(n: int = 40) -> list[list[float]]:
     return [poses.matrix_to_pose(T).tolist() for T in fk_dh(ROBOT, q, T0)]
 
 
-@pytest.mark.parametrize("kind", ["kriging", "elm", "idw"])
+@pytest.mark.parametrize("kind", ["kriging", "gp-ard", "elm", "idw"])
 def test_every_answer_solves_the_fixed_point_and_its_joints_reach_the_command(kind):
     prep = _prepared(kind)
     model = prep.routes[0].model
