@@ -255,7 +255,9 @@ class GPModel(ErrorModel):
             K = ard_covariance(X, X, lengths[a], signal[a])
             K[np.diag_indices(n)] += noise[a]
             try:
-                c = cho_factor(K, lower=True, overwrite_a=True, check_finite=False)
+                # K is symmetric: its transpose is the same matrix in Fortran order, which
+                # LAPACK factorizes in place (no n x n copy)
+                c = cho_factor(K.T, lower=True, overwrite_a=True, check_finite=False)
             except np.linalg.LinAlgError as exc:
                 raise ModelFitError(
                     f"gp-ard covariance of axis {AXES[a]} is not positive definite"
