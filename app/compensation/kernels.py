@@ -132,6 +132,51 @@ def kriging_predict(
 
 
 @njit(cache=True, fastmath=_FAST)
+def _gp_ard_row(
+    XT_train: NDArray[np.float64],
+    x: NDArray[np.float64],
+    inv_len: NDArray[np.float64],
+    a_rho: NDArray[np.float64],
+    a_mu: NDArray[np.float64],
+    h: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    """One query x (d,) of the anisotropic (ARD) gaussian predictor into out (k,): per axis a,
+    ``a_mu[a] + sum_i exp(-sum_j ((x_j - XT_train[j, i]) * inv_len[a, j])^2) * a_rho[a, i]``;
+    h (n,) is scratch."""
+    d, n = XT_train.shape
+    for a in range(a_mu.shape[0]):
+        for i in range(n):
+            h[i] = 0.0
+        for j in range(d):
+            xj, s = x[j], inv_len[a, j]
+            for i in range(n):
+                t = (XT_train[j, i] - xj) * s
+                h[i] += t * t
+        w, acc = a_rho[a], 0.0
+        for i in range(n):
+            acc += exp_nonpositive(-h[i]) * w[i]
+        out[a] = acc + a_mu[a]
+
+
+@njit(cache=True)
+def gp_ard_predict(
+    XT_train: NDArray[np.float64],
+    X: NDArray[np.float64],
+    inv_len: NDArray[np.float64],
+    a_rho: NDArray[np.float64],
+    a_mu: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Anisotropic gaussian dual-form predictor (m, k) at queries X (m, d) from the samples as
+    columns of XT_train (d, n), ``inv_len`` (k, d) per axis and input (:func:`_gp_ard_row`)."""
+    out = np.empty((X.shape[0], a_mu.shape[0]))
+    h = np.empty(XT_train.shape[1])
+    for r in range(X.shape[0]):
+        _gp_ard_row(XT_train, X[r], inv_len, a_rho, a_mu, h, out[r])
+    return out
+
+
+@njit(cache=True, fastmath=_FAST)
 def _nearest(
     XT_train: NDArray[np.float64], x: NDArray[np.float64], h: NDArray[np.float64]
 ) -> float:
@@ -149,69 +194,6 @@ def nearest_distance(XT_train: NDArray[np.float64], X: NDArray[np.float64]) -> N
     h = np.empty(XT_train.shape[1])
     for r in range(X.shape[0]):
         out[r] = _nearest(XT_train, X[r], h)
-    return out
-
-
-@njit(cache=True)
-def _k_nearest(h: NDArray[np.float64], bd: NDArray[np.float64], bi: NDArray[np.int64]) -> None:
-    """The len(bd) smallest of h into bd (ascending) with their indices bi; among equal
-    distances the first sample comes first. Insertion into the short sorted list: k is
-    small (IDW's neighbours), so this beats a partition of all n."""
-    k = bd.shape[0]
-    for j in range(k):
-        bd[j] = math.inf
-        bi[j] = -1
-    for i in range(h.shape[0]):
-        v = h[i]
-        if v < bd[k - 1]:  # False for NaN: a NaN distance is never a neighbour
-            j = k - 1
-            while j > 0 and bd[j - 1] > v:
-                bd[j] = bd[j - 1]
-                bi[j] = bi[j - 1]
-                j -= 1
-            bd[j] = v
-            bi[j] = i
-
-
-@njit(cache=True)
-def idw_predict(
-    XT_train: NDArray[np.float64],
-    values: NDArray[np.float64],
-    X: NDArray[np.float64],
-    k: int,
-    power: float,
-) -> NDArray[np.float64]:
-    """Shepard interpolation (m, a) at queries X (m, d) over the k nearest samples (columns
-    of XT_train (d, n), values (n, a)): weights (d_min / d_i)^p normalised (1/d_i^p up to a
-    per-row factor, which cannot overflow for tiny d); a query at a sample (d_min = 0) gets
-    the mean of the values at distance 0 among the k. A query with no finite distance gets
-    NaN. The same arithmetic as ``IDWModel`` with scipy's cKDTree, which it replaces for
-    a few queries (the fixed point's)."""
-    n, a = values.shape
-    k = min(k, n)
-    out = np.empty((X.shape[0], a))
-    h = np.empty(n)
-    bd = np.empty(k)
-    bi = np.empty(k, dtype=np.int64)
-    for r in range(X.shape[0]):
-        _sample_distances(XT_train, X[r], h)
-        _k_nearest(h, bd, bi)
-        for c in range(a):
-            out[r, c] = 0.0
-        if bi[0] < 0:
-            for c in range(a):
-                out[r, c] = math.nan
-            continue
-        total, at_sample = 0.0, bd[0] == 0.0
-        for j in range(k):
-            if bi[j] < 0:
-                break
-            w = (1.0 if bd[j] == 0.0 else 0.0) if at_sample else (bd[0] / bd[j]) ** power
-            total += w
-            for c in range(a):
-                out[r, c] += w * values[bi[j], c]
-        for c in range(a):
-            out[r, c] /= total
     return out
 
 
@@ -235,6 +217,68 @@ def nearest_index(XT_train: NDArray[np.float64], X: NDArray[np.float64]) -> NDAr
     h = np.empty(XT_train.shape[1])
     for r in range(X.shape[0]):
         out[r] = _argnearest(XT_train, X[r], h)
+    return out
+
+
+@njit(cache=True)
+def idw_predict(
+    XT_train: NDArray[np.float64],
+    X: NDArray[np.float64],
+    values: NDArray[np.float64],
+    k: int,
+    power: float,
+    continuous: bool,
+) -> NDArray[np.float64]:
+    """IDW (m, c) at queries X (m, d) over the k nearest samples (columns of XT_train (d, n),
+    ``values`` (n, c)), by a brute-force scan (few queries: no k-d tree to build or query):
+    Shepard weights ``1 / d^p``, or with ``continuous`` (and k < n) ``((R - d) / (R d))^p``,
+    R the (k+1)-th nearest distance (Shepard's where those all vanish); a query at samples
+    (d = 0) takes the mean of the coincident ones among the k nearest. As
+    ``app.compensation.idw.IDWModel`` with its k-d tree, tested equal."""
+    n = XT_train.shape[1]
+    k = min(k, n)  # more neighbours than samples: all of them (never read unset slots)
+    kk = k + 1 if continuous and k < n else k
+    out = np.zeros((X.shape[0], values.shape[1]))
+    h = np.empty(n)
+    bd = np.empty(kk)
+    bi = np.empty(kk, dtype=np.int64)
+    w = np.empty(k)
+    for r in range(X.shape[0]):
+        _sample_distances(XT_train, X[r], h)
+        m = 0  # insertion into the sorted kk nearest (stable: first of equals first)
+        for i in range(n):
+            hi = h[i]
+            if m == kk and hi >= bd[kk - 1]:
+                continue
+            j = m if m < kk else kk - 1
+            while j > 0 and bd[j - 1] > hi:
+                if j < kk:
+                    bd[j] = bd[j - 1]
+                    bi[j] = bi[j - 1]
+                j -= 1
+            bd[j] = hi
+            bi[j] = i
+            if m < kk:
+                m += 1
+        total = 0.0
+        if bd[0] == 0.0:
+            for j in range(k):
+                w[j] = 1.0 if bd[j] == 0.0 else 0.0
+                total += w[j]
+        else:
+            if kk > k:
+                R = bd[k]
+                for j in range(k):
+                    w[j] = (max(R - bd[j], 0.0) / R * (bd[0] / bd[j])) ** power
+                    total += w[j]
+            if total == 0.0:
+                for j in range(k):
+                    w[j] = (bd[0] / bd[j]) ** power
+                    total += w[j]
+        for j in range(k):
+            wj = w[j] / total
+            for c in range(values.shape[1]):
+                out[r, c] += wj * values[bi[j], c]
     return out
 
 

@@ -62,13 +62,14 @@ def _warm_up() -> float:
     comp_kernels.kriging_predict(
         X.T.copy(), X, np.zeros(3, dtype=np.int64), np.ones(3), np.ones((3, 2)), np.zeros(3)
     )
+    comp_kernels.gp_ard_predict(X.T.copy(), X, np.ones((3, 6)), np.ones((3, 2)), np.zeros(3))
     comp_kernels.nearest_distance(X.T.copy(), X)
+    comp_kernels.idw_predict(X.T.copy(), X, np.ones((2, 3)), 1, 2.0, True)
     comp_kernels.elm_predict(X[:, :3], np.zeros(3), np.ones(3), np.ones((3, 2)), np.ones(2),
                              np.ones((2, 3)), 0)  # fmt: skip
     dh = fk_kernels.dh_table(preset.kinematics)
     fk_kernels.tcp_positions(dh, np.eye(4), tool, q[None])
     fk_kernels.tcp_position_difference(dh, np.eye(4), tool, dh, np.eye(4), tool, q[None])
-    comp_kernels.idw_predict(X.T.copy(), np.zeros((2, 3)), X, 2, 2.0)
     consts = FixedOrientationIK(kin, T, tool).compiled
     if consts is not None:
         kin_parts = (dh, np.eye(4), tool, dh, np.eye(4), tool)

@@ -104,7 +104,7 @@ def test_idw_predict_equals_kdtree_shepard(k, power):
     values = rng.normal(size=(500, 3))
     X = np.vstack([X_train[:4], X_train[4:8] + 1e-6, rng.uniform(-150.0, 150.0, (30, 6))])
     kk = min(k, len(X_train))
-    got = kernels.idw_predict(X_train.T.copy(), values, X, k, power)
+    got = kernels.idw_predict(X_train.T.copy(), X, values, k, power, False)  # Shepard
     np.testing.assert_allclose(got, _idw_reference(X_train, values, X, kk, power), rtol=1e-12,
                                atol=1e-13)  # fmt: skip
     np.testing.assert_array_equal(got[:4], values[:4])
@@ -114,7 +114,8 @@ def test_idw_predict_duplicates_average_and_nan_query():
     """Two samples at the query: their mean; a NaN query: NaN (no neighbour)."""
     X_train = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
     values = np.array([[1.0], [3.0], [10.0], [20.0]])
-    got = kernels.idw_predict(X_train.T.copy(), values, np.array([[0.0, 0.0], [np.nan, 0.0]]),
-                              3, 2.0)  # fmt: skip
-    assert got[0, 0] == 2.0
-    assert np.isnan(got[1, 0])
+    X = np.array([[0.0, 0.0], [np.nan, 0.0]])
+    for continuous in (False, True):
+        got = kernels.idw_predict(X_train.T.copy(), X, values, 3, 2.0, continuous)
+        assert got[0, 0] == 2.0
+        assert np.isnan(got[1, 0])
