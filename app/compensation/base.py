@@ -298,6 +298,20 @@ class Compensator(Protocol):
         sample_regions: ArrayLike | None = None,
     ) -> NDArray[np.float64]: ...
 
+    def predict_cov(
+        self,
+        joints_deg: ArrayLike | None,
+        nominal_xyz_mm: ArrayLike | None,
+        *,
+        sample_regions: ArrayLike | None = None,
+        raw: bool = False,
+    ) -> NDArray[np.float64]: ...
+
+    @property
+    def uncertainty_method(self) -> str: ...
+
+    def set_uncertainty(self, state: Mapping[str, Any]) -> None: ...
+
     def routes(self) -> tuple[Route, ...]: ...
 
     def route(self, desired_T: NDArray[np.float64]) -> int: ...
@@ -391,6 +405,10 @@ class ErrorModel(ABC):
         self.train_joints: NDArray[np.float64] = np.empty((0, 6))
         """Joints (n, 6) deg of the training samples, whatever the input space (the engine
         derives the trained arm configurations and the nearest branch from them)."""
+        self.uncertainty: dict[str, Any] = {}
+        """The predictive uncertainty's state (:mod:`app.compensation.uncertainty`): method,
+        calibration ``scale``, the stand-in's coefficients; set at fit, calibrated by
+        :meth:`set_uncertainty` after cross-validation, kept in the artifact."""
 
     def clone(self, params: Mapping[str, Any] | None = None) -> Self:
         """An unfitted copy with the same constructor arguments (``params`` overrides some
@@ -498,6 +516,7 @@ class ErrorModel(ABC):
         self.training_max_error_mm = float(np.linalg.norm(e, axis=1).max())
         self.diagnostics = {}
         self._fit_inputs(X, e)
+        self._fit_uncertainty(X, e)
         self.diagnostics = {
             "input": space,
             "input_units": "deg" if space == "joints" else "standardized xyz (1 = 1 std)",
@@ -600,6 +619,62 @@ class ErrorModel(ABC):
     def min_samples(self) -> int:
         return 2
 
+    # ------------------------------------------------------------------ uncertainty
+
+    @property
+    def uncertainty_method(self) -> str:
+        """How :meth:`predict_cov` is obtained: ``"distance_standin"`` (the default: a
+        calibrated function of the distance to the data) or a kind's own variance."""
+        return "distance_standin"
+
+    def _raw_variance_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """Per-axis predictive variances (m, 3) mm^2 at model-space inputs, or None (the
+        stand-in answers). Kinds with a variance of their own override it."""
+        return None
+
+    def _fit_uncertainty(self, X: NDArray[np.float64], errors_mm: NDArray[np.float64]) -> None:
+        """The uncalibrated state after fit: the stand-in's ``a`` is the training residual
+        variance per axis, ``b = 0`` (calibration replaces both)."""
+        state: dict[str, Any] = {"method": self.uncertainty_method, "scale": 1.0}
+        state["calibrated"] = False
+        if self.uncertainty_method == "distance_standin":
+            res = errors_mm - self._predict_inputs(X)
+            var = np.maximum(np.mean(res**2, axis=0), 1e-12)
+            state["standin_a_mm2"] = var.tolist()
+            state["standin_b_mm2"] = [0.0, 0.0, 0.0]
+        self.uncertainty = state
+
+    def set_uncertainty(self, state: Mapping[str, Any]) -> None:
+        """Take a calibration (:meth:`app.compensation.uncertainty.Calibration.state`)."""
+        self.uncertainty = {**self.uncertainty, **jsonable(dict(state))}
+
+    def predict_cov(
+        self,
+        joints_deg: ArrayLike | None,
+        nominal_xyz_mm: ArrayLike | None,
+        *,
+        sample_regions: ArrayLike | None = None,
+        raw: bool = False,
+    ) -> NDArray[np.float64]:
+        """Covariance (m, 3, 3) mm^2 (base frame) of the error left after compensating with
+        this model's prediction, repeatability included (:mod:`app.compensation.uncertainty`);
+        a single (6,)/(3,) query gives (3, 3). ``raw``: without the calibration scale."""
+        from app.compensation.uncertainty import diag_cov
+
+        single = np.ndim(joints_deg if self.input_space == "joints" else nominal_xyz_mm) == 1
+        X = self._to_inputs(joints_deg, nominal_xyz_mm)
+        var = self._raw_variance_inputs(X)
+        u = self.uncertainty
+        if var is None:
+            a = np.asarray(u.get("standin_a_mm2", [math.inf] * 3), dtype=float)
+            b = np.asarray(u.get("standin_b_mm2", [0.0] * 3), dtype=float)
+            d = self.extrapolation_distance(joints_deg, nominal_xyz_mm).reshape(-1, 1)
+            var = a[None, :] + b[None, :] * d**2
+        if not raw:
+            var = var * float(u.get("scale", 1.0))
+        cov = diag_cov(var)
+        return cov[0] if single else cov
+
     @abstractmethod
     def _fit_inputs(self, X: NDArray[np.float64], errors_mm: NDArray[np.float64]) -> None:
         """Fit on model-space inputs X (n, d); may add entries to self.diagnostics."""
@@ -632,6 +707,7 @@ class ErrorModel(ABC):
             "n_train": self.n_train,
             "diagnostics": self.diagnostics,
             "model": model_meta,
+            "uncertainty": self.uncertainty,
         }
         common = {
             "X_train": self._X_train,
@@ -674,6 +750,7 @@ class ErrorModel(ABC):
         model.input_space = meta["input_space"]
         model.n_train = int(meta["n_train"])
         model.diagnostics = meta["diagnostics"]
+        model.uncertainty = dict(meta.get("uncertainty") or {})
         model._set_train_inputs(arrays.pop("X_train"))
         if "train_joints" in arrays:
             model.train_joints = arrays.pop("train_joints")

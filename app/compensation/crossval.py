@@ -58,6 +58,14 @@ class CVResult:
     """(n,) |e| per sample."""
     labels: NDArray[np.int64] | None = None
     """(n,) region label per sample when the folds were stratified by region, else None."""
+    raw_cov: NDArray[np.float64] | None = None
+    """(n, 3, 3) mm^2 the fold models' uncalibrated covariances at their held-out samples
+    (``uncertainty=True``), else None."""
+    distance: NDArray[np.float64] | None = None
+    """(n,) each held-out sample's distance to its fold's training samples (input-space
+    units; ``uncertainty=True``), else None."""
+    errors_mm: NDArray[np.float64] | None = None
+    """(n, 3) the measured errors (``uncertainty=True``), else None."""
 
     def to_dict(self, label_names: Mapping[int, str] | None = None) -> dict[str, Any]:
         """Summary numbers (JSON-able), without the per-sample arrays. With region labels,
@@ -117,8 +125,13 @@ def cross_validate_model(
     seed: int = 0,
     sample_regions: ArrayLike | None = None,
     progress: Callable[[float], None] | None = None,
+    uncertainty: bool = False,
 ) -> CVResult:
     """k-fold CV of ``model``'s clones (unfitted, the same constructor arguments) per fold.
+
+    ``uncertainty``: also keep each fold model's uncalibrated covariance and distance at its
+    held-out samples (``raw_cov``, ``distance``), what
+    :func:`app.compensation.uncertainty.calibrate` reads.
 
     ``sample_regions`` (n,) integer region labels: folds are stratified by region, and each
     fold's model gets its training samples' labels in ``fit`` and its test samples' in
@@ -138,6 +151,8 @@ def cross_validate_model(
     )
     pred = np.empty((n, 3))
     fold = np.empty(n, dtype=np.int64)
+    raw_cov = np.full((n, 3, 3), np.nan) if uncertainty else None
+    dist = np.full(n, np.nan) if uncertainty else None
     for f, test in enumerate(splits):
         if test.size == 0:
             continue
@@ -151,6 +166,10 @@ def cross_validate_model(
         pred[test] = fitted.predict(
             q[test], p[test], sample_regions=None if labels is None else labels[test]
         )
+        if raw_cov is not None and dist is not None:
+            lab = None if labels is None else labels[test]
+            raw_cov[test] = fitted.predict_cov(q[test], p[test], sample_regions=lab, raw=True)
+            dist[test] = fitted.extrapolation_distance(q[test], p[test], sample_regions=lab)
         fold[test] = f
         if progress is not None:
             progress((f + 1) / len(splits))
@@ -170,7 +189,23 @@ def cross_validate_model(
         baseline_rms_mm=float(np.sqrt(np.mean(base**2))),
         baseline_norms_mm=base,
         labels=labels,
+        raw_cov=raw_cov,
+        distance=dist,
+        errors_mm=e if uncertainty else None,
     )
+
+
+def calibrate_uncertainty(model: Compensator, cv: CVResult) -> Any:
+    """Calibrate ``model``'s uncertainty on ``cv`` (run with ``uncertainty=True``): the
+    :class:`app.compensation.uncertainty.Calibration`, already set on the model."""
+    from app.compensation.uncertainty import calibrate
+
+    assert cv.errors_mm is not None, "cross-validate with uncertainty=True"
+    cal = calibrate(
+        model.uncertainty_method, cv.predicted_mm - cv.errors_mm, cv.raw_cov, cv.distance
+    )
+    model.set_uncertainty(cal.state())
+    return cal
 
 
 def cross_validate(

@@ -208,6 +208,36 @@ class HybridErrorModel(_NeedsKinematics):
                 out[rows] += self._residual_at(model, X[rows])
         return out
 
+    @property
+    def uncertainty_method(self) -> str:
+        """The residual model's variance where it has one ("residual_kriging_variance"),
+        else the stand-in. The identification covariance is not propagated (not kept)."""
+        if self.residuals and self.residuals[0].uncertainty_method == "kriging_variance":
+            return "residual_kriging_variance"
+        return "distance_standin"
+
+    def _raw_variance_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The residual model's raw variances (m, 3) mm^2 (the region's for a query routed as
+        in :meth:`_predict_inputs`), or None (the stand-in)."""
+        if self.uncertainty_method == "distance_standin":
+            return None
+        assert self.identified is not None
+
+        def at(model: ErrorModel, Xg: NDArray[np.float64]) -> NDArray[np.float64]:
+            xyz = self.identified.nominal_xyz(Xg) if model.input_space == "xyz" else None  # type: ignore[union-attr]
+            cov = model.predict_cov(Xg, xyz, raw=True).reshape(-1, 3, 3)
+            return np.diagonal(cov, axis1=1, axis2=2).copy()
+
+        if len(self.residuals) == 1:
+            return at(self.residuals[0], X)
+        out = np.empty((len(X), 3))
+        group = self._sample_group[kernels.nearest_index(self._XT_train, np.ascontiguousarray(X))]
+        for g, model in enumerate(self.residuals):
+            rows = np.flatnonzero(group == g)
+            if len(rows):
+                out[rows] = at(model, X[rows])
+        return out
+
     def _residual_at(self, model: ErrorModel, X: NDArray[np.float64]) -> NDArray[np.float64]:
         assert self.identified is not None
         # Only the residual's own input space is read; xyz is the nominal FK it was trained on.

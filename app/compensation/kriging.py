@@ -175,6 +175,7 @@ class KrigingModel(ErrorModel):
         self._inv_len = np.ones(3)
         self._psill = np.zeros(3)
         self._loo_info: dict[str, Any] = {}
+        self._kinv: list[NDArray[np.float64]] | None = None
 
     def min_samples(self) -> int:
         return 3
@@ -359,6 +360,7 @@ class KrigingModel(ErrorModel):
         return (*fallback, rejected)
 
     def _set_predictor(self, a_w: NDArray[np.float64], a_mu: NDArray[np.float64]) -> None:
+        self._kinv = None
         self._a_w = np.ascontiguousarray(a_w)
         self._a_mu = np.asarray(a_mu, dtype=float)
         self._inv_len = np.array([1.0 / v.len_scale for v in self.variograms])
@@ -381,6 +383,61 @@ class KrigingModel(ErrorModel):
             self._a_rho,
             self._a_mu,
         )
+
+    # ------------------------------------------------------------------ variance
+
+    @property
+    def uncertainty_method(self) -> str:
+        return "kriging_variance"
+
+    def _variance_systems(self) -> list[NDArray[np.float64]]:
+        """Per axis the inverse of K_ext / sill ((n+1, n+1), built once on first use from the
+        training inputs and the variograms; axes with the same variogram share one)."""
+        if self._kinv is not None:
+            return self._kinv
+        D = squareform(pdist(self._X_train)) if len(self._X_train) > 1 else np.zeros((1, 1))
+        n = len(D)
+        by_key: dict[tuple[str, float, float], NDArray[np.float64]] = {}
+        out = []
+        for v in self.variograms:
+            key = (v.kind, v.len_scale, v.nugget / v.sill if v.sill > 0 else 0.0)
+            if key not in by_key:
+                ratio = key[2]
+                K = np.empty((n + 1, n + 1))
+                K[:n, :n] = (1.0 - ratio) * correlation(v.kind, D / v.len_scale)
+                K[np.diag_indices(n)] += ratio
+                K[n, :n] = K[:n, n] = 1.0
+                K[n, n] = 0.0
+                with _one_blas_thread():
+                    by_key[key] = np.linalg.pinv(K, rcond=1e-13, hermitian=True)
+            out.append(by_key[key])
+        self._kinv = out
+        return out
+
+    def _raw_variance_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """Ordinary-kriging variance of a new observation per axis (m, 3) mm^2:
+        ``sill (1 - k'^T (K_ext / sill)^-1 k')`` with ``k' = [psill rho(h / len) / sill; 1]``,
+        i.e. ``psill + nugget - k^T K_ext^-1 k`` (the nugget included)."""
+        kinv = self._variance_systems()
+        D = np.sqrt(
+            np.maximum(
+                (X**2).sum(1)[:, None]
+                + (self._X_train**2).sum(1)[None, :]
+                - 2.0 * X @ self._X_train.T,
+                0.0,
+            )
+        )
+        out = np.empty((len(X), 3))
+        for axis, v in enumerate(self.variograms):
+            if v.sill <= 0.0:
+                out[:, axis] = 0.0
+                continue
+            k = np.empty((len(X), D.shape[1] + 1))
+            k[:, :-1] = (v.psill / v.sill) * correlation(v.kind, D / v.len_scale)
+            k[:, -1] = 1.0
+            q = np.einsum("mi,mi->m", k @ kinv[axis], k)
+            out[:, axis] = v.sill * (1.0 - q)
+        return np.maximum(out, 1e-12)
 
     def compiled_joint_predictor(self) -> tuple[NDArray[Any], ...] | None:
         """``(XT_train, kinds, inv_len, a_rho, a_mu)`` of the dual form for joint input

@@ -285,6 +285,47 @@ class RegionalKrigingModel:
             "extrapolation_distance", joints_deg, nominal_xyz_mm, sample_regions
         )
 
+    # ------------------------------------------------------------------ uncertainty
+
+    @property
+    def uncertainty_method(self) -> str:
+        return "kriging_variance"
+
+    @property
+    def uncertainty(self) -> dict[str, Any]:
+        """The first region's uncertainty state (every region carries the same calibration)."""
+        return dict(self.models[0].uncertainty) if self.models else {}
+
+    def set_uncertainty(self, state: Mapping[str, Any]) -> None:
+        """One calibration for the whole model, kept by every region's kriging."""
+        for m in self.models:
+            m.set_uncertainty(state)
+
+    def predict_cov(
+        self,
+        joints_deg: ArrayLike | None,
+        nominal_xyz_mm: ArrayLike | None,
+        *,
+        sample_regions: ArrayLike | None = None,
+        raw: bool = False,
+    ) -> NDArray[np.float64]:
+        """Covariances (m, 3, 3) mm^2 of each query's region's kriging (``predict``'s args)."""
+        if sample_regions is None:
+            raise ValueError("a regional model answers per region: give sample_regions")
+        q = None if joints_deg is None else np.asarray(joints_deg, dtype=float)
+        p = None if nominal_xyz_mm is None else np.asarray(nominal_xyz_mm, dtype=float)
+        labels = np.atleast_1d(np.asarray(sample_regions))
+        ref = q if q is not None else p
+        if ref is not None and np.ndim(ref) == 1:
+            return self._model(int(labels[0])).predict_cov(q, p, raw=raw)
+        out = np.empty((len(labels), 3, 3))
+        for i in np.unique(labels):
+            rows = np.flatnonzero(labels == i)
+            out[rows] = self._model(int(i)).predict_cov(
+                None if q is None else q[rows], None if p is None else p[rows], raw=raw
+            )
+        return out
+
     # ------------------------------------------------------------------ serialization
 
     def to_bytes(self) -> bytes:

@@ -54,6 +54,7 @@ from scipy.spatial import cKDTree
 from app.compensation import kernels as comp_kernels
 from app.compensation.base import Compensator, ErrorModel, RoutingError
 from app.compensation.hints import NO_HINT, Hint
+from app.compensation.uncertainty import Tolerance, bound95
 from app.kinematics import ik_kernels, poses
 from app.kinematics.ik import (
     NEAR_MAX_MOVE_DEG,
@@ -286,6 +287,71 @@ def _limit(norm_mm: float, limit: float) -> RefusalError:
     )
 
 
+def _uncertain(bound: float, tol: float) -> RefusalError:
+    b = "unknown" if not math.isfinite(bound) else f"{bound:.4f} mm"
+    return RefusalError(
+        "uncertain",
+        f"the answer's 95 % error bound {b} exceeds the tolerance {tol:.4f} mm",
+    )
+
+
+def _uncertainty_fields(std: NDArray[np.float64], bound: float) -> dict[str, Any]:
+    """The answer's ``predicted_error_std`` (mm, per axis) and ``bound_95_mm`` (mm; None
+    when the model has no finite uncertainty)."""
+    return {
+        "predicted_error_std": std.tolist() if np.all(np.isfinite(std)) else None,
+        "bound_95_mm": float(bound) if math.isfinite(bound) else None,
+    }
+
+
+def answer_uncertainty(
+    rt: SolverRoute, q: NDArray[np.float64], c: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-axis std (m, 3) mm and 95 % bound (m,) mm of the error left at the answers'
+    joints q (m, 6) and commands c (m, 3): the route model's covariance at the answer (the
+    fixed point's last configuration, where the remaining error is e_true - e)."""
+    cov = np.asarray(rt.model.predict_cov(q, c), dtype=float).reshape(-1, 3, 3)
+    std = np.sqrt(np.clip(np.diagonal(cov, axis1=1, axis2=2), 0.0, None))
+    return std, bound95(cov)
+
+
+def _late_refusal(
+    limit: float | None,
+    norm: float,
+    tol: float | None,
+    bound: NDArray[np.float64] | None,
+    k: int,
+) -> RefusalError | None:
+    """A batch row's correction_limit, then uncertain, refusal (None: neither)."""
+    if limit is not None and norm > limit:
+        return _limit(norm, limit)
+    if bound is not None and tol is not None and not bound[k] <= tol:
+        return _uncertain(float(bound[k]), tol)
+    return None
+
+
+def _pose_late_refusal(
+    olimit: float | None,
+    angle: float,
+    tol: float | None,
+    bound: NDArray[np.float64] | None,
+    k: int,
+) -> RefusalError | None:
+    """A 6-DoF batch row's orientation_limit, then uncertain, refusal (None: neither)."""
+    if olimit is not None and angle > olimit:
+        return _orientation_refusal(angle, olimit)
+    return _late_refusal(None, 0.0, tol, bound, k)
+
+
+def _uncertainty_row(
+    std: NDArray[np.float64] | None, bound: NDArray[np.float64] | None, k: int
+) -> dict[str, Any]:
+    """Row k's uncertainty fields, or nothing when they were not computed."""
+    if std is None or bound is None:
+        return {}
+    return _uncertainty_fields(std[k], float(bound[k]))
+
+
 def _not_converged(step: float) -> RefusalError:
     return RefusalError(
         "not_converged",
@@ -491,8 +557,19 @@ def _fixed_point_compiled(
     return c, q, e, iterations, dist
 
 
-def solve_one(plan: Plan, pose: Sequence[float], hint: Hint = NO_HINT) -> dict[str, Any]:
+def solve_one(
+    plan: Plan,
+    pose: Sequence[float],
+    hint: Hint = NO_HINT,
+    *,
+    uncertainty: bool = False,
+    tolerance: Tolerance | None = None,
+) -> dict[str, Any]:
     """One desired pose (base frame, default tool) -> the answer dict, or raises RefusalError.
+
+    ``uncertainty`` (or an effective ``tolerance``) adds ``predicted_error_std`` and
+    ``bound_95_mm`` (:func:`answer_uncertainty`); a bound above the tolerance is refused
+    (``uncertain``). Off, nothing of it is computed.
 
     The answer: ``pose`` (the frame to command with the default tool), ``correction``
     (c - p, mm), ``predicted_error`` (mm), ``model_id``, ``joints`` (deg), ``status`` and
@@ -502,7 +579,9 @@ def solve_one(plan: Plan, pose: Sequence[float], hint: Hint = NO_HINT) -> dict[s
     TD = pose_matrix(pose)
     rt = plan.route(TD)
     if rt.orientation is not None:
-        return solve_one_pose(plan, rt, TD, pose, hint)
+        return solve_one_pose(
+            plan, rt, TD, pose, hint, uncertainty=uncertainty, tolerance=tolerance
+        )
     p = TD[:3, 3].copy()
     q = initial_joints(plan, rt, TD, hint)
     try:
@@ -525,6 +604,7 @@ def solve_one(plan: Plan, pose: Sequence[float], hint: Hint = NO_HINT) -> dict[s
     norm = math.sqrt(float(correction @ correction))
     if limit is not None and norm > limit:
         raise _limit(norm, limit)
+    extra = _uncertainty_one(rt, q, c, uncertainty, tolerance)
     if rt.tool_change is None:
         # The command is TD at c: its rotation is the request's own, so the equivalent
         # triple nearest to the request (matrix_to_pose with ref_pose) is the request's.
@@ -546,11 +626,32 @@ def solve_one(plan: Plan, pose: Sequence[float], hint: Hint = NO_HINT) -> dict[s
         "turn": turn,
         "iterations": iterations,
     }
+    if extra:
+        out.update(extra)
     if rt.tool_change_pose is not None:
         out["tool_change"] = dict(rt.tool_change_pose)
     if rt.region is not None:
         out["region"] = rt.region
     return out
+
+
+def _uncertainty_one(
+    rt: SolverRoute,
+    q: NDArray[np.float64],
+    c: NDArray[np.float64],
+    uncertainty: bool,
+    tolerance: Tolerance | None,
+) -> dict[str, Any] | None:
+    """The answer's uncertainty fields when asked or a tolerance applies (None: neither);
+    raises RefusalError ``uncertain`` when the bound exceeds the tolerance."""
+    tol = None if tolerance is None else tolerance.for_region(rt.region)
+    if not uncertainty and tol is None:
+        return None
+    std, bound = answer_uncertainty(rt, q.reshape(1, -1), c.reshape(1, 3))
+    b = float(bound[0])
+    if tol is not None and not b <= tol:
+        raise _uncertain(b, tol)
+    return _uncertainty_fields(std[0], b)
 
 
 # ---------------------------------------------------------------------------- batch
@@ -582,7 +683,20 @@ class _Batch:
     p: NDArray[np.float64]
     rows: NDArray[np.int64]
     out: list[dict[str, Any] | RefusalError | None]
+    uncertainty: bool = False
+    tolerance: Tolerance | None = None
     alive: NDArray[np.bool_] = field(init=False)
+
+    def uncertainty_rows(
+        self, q: NDArray[np.float64], c: NDArray[np.float64]
+    ) -> tuple[float | None, NDArray[np.float64] | None, NDArray[np.float64] | None]:
+        """(tolerance, std (k, 3), bound (k,)) of the group's accepted answers at joints q
+        (k, 6) and commands c (k, 3); (tol, None, None) when neither asked nor a tolerance."""
+        tol = None if self.tolerance is None else self.tolerance.for_region(self.rt.region)
+        if (not self.uncertainty and tol is None) or len(q) == 0:
+            return tol, None, None
+        std, bound = answer_uncertainty(self.rt, q, c)
+        return tol, std, bound
 
     def __post_init__(self) -> None:
         self.alive = np.ones(len(self.rows), dtype=bool)
@@ -700,6 +814,7 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
     iter_rows, dist_rows, norm_rows = iters[sel].tolist(), dist.tolist(), norms.tolist()
     s_rows, t_rows = status.tolist(), turn.tolist()
     trained = rt.configs.statuses
+    tol, u_std, u_bound = b.uncertainty_rows(q[sel], c[sel])
     for k, j in enumerate(b.rows[sel].tolist()):
         if s_rows[k] not in trained:
             b.out[j] = _untrained(plan, rt, s_rows[k], t_rows[k])
@@ -707,8 +822,9 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
         if dist_rows[k] > rt.threshold:
             b.out[j] = _extrapolation(dist_rows[k], rt.threshold)
             continue
-        if limit is not None and norm_rows[k] > limit:
-            b.out[j] = _limit(norm_rows[k], limit)
+        late = _late_refusal(limit, norm_rows[k], tol, u_bound, k)
+        if late is not None:
+            b.out[j] = late
             continue
         res: dict[str, Any] = {
             "pose": dict(zip("xyzabc", pose_rows[k], strict=True)),
@@ -720,6 +836,7 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
             "turn": t_rows[k],
             "iterations": iter_rows[k],
         }
+        res.update(_uncertainty_row(u_std, u_bound, k))
         if rt.tool_change_pose is not None:
             res["tool_change"] = dict(rt.tool_change_pose)
         if rt.region is not None:
@@ -728,7 +845,12 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
 
 
 def solve_batch(
-    plan: Plan, pose_list: Sequence[Sequence[float]], hints: Sequence[Hint] | None = None
+    plan: Plan,
+    pose_list: Sequence[Sequence[float]],
+    hints: Sequence[Hint] | None = None,
+    *,
+    uncertainty: bool = False,
+    tolerance: Tolerance | None = None,
 ) -> list[dict[str, Any] | RefusalError]:
     """Many desired poses (base frame, default tool), each with its own configuration hint
     (None: no hint for any) -> per pose the answer dict of :func:`solve_one` or the RefusalError it
@@ -736,7 +858,8 @@ def solve_batch(
 
     The fixed point runs vectorised per route: seeded IK (``solve_batch``) of all poses still
     iterating, from each pose's previous joints, and one batch prediction per iteration;
-    poses leave the iteration when they converge or are refused.
+    poses leave the iteration when they converge or are refused. ``uncertainty`` and
+    ``tolerance`` as in :func:`solve_one`, one for the whole batch.
     """
     P = np.asarray(pose_list, dtype=float).reshape(-1, 6)
     m = len(P)
@@ -763,7 +886,10 @@ def solve_batch(
     with _gc_paused():
         for k, rows in groups:
             if rows.size:
-                b = _Batch(plan, plan.routes[k], TD[rows].copy(), P[rows, :3].copy(), rows, out)
+                b = _Batch(
+                    plan, plan.routes[k], TD[rows].copy(), P[rows, :3].copy(), rows, out,
+                    uncertainty, tolerance,
+                )  # fmt: skip
                 if b.rt.orientation is not None:
                     _batch_route_pose(b, hints, P[:, 3:])
                 else:
@@ -903,6 +1029,9 @@ def solve_one_pose(
     TD: NDArray[np.float64],
     pose: Sequence[float],
     hint: Hint = NO_HINT,
+    *,
+    uncertainty: bool = False,
+    tolerance: Tolerance | None = None,
 ) -> dict[str, Any]:
     """:func:`solve_one` for a route with an orientation model: the full-pose fixed point
     (:func:`_fixed_point_pose`), the same guards plus ``orientation_limit``, Step 5 on the
@@ -931,6 +1060,7 @@ def solve_one_pose(
     olimit = plan.orientation_limit_deg
     if olimit is not None and angle > olimit:
         raise _orientation_refusal(angle, olimit)
+    extra = _uncertainty_one(rt, q, c, uncertainty, tolerance)
     command = C if rt.tool_change is None else C @ rt.tool_change  # Step 5: C . Tm^-1 . T0
     abc = abc_near(command[:3, :3], pose[3:6])
     out: dict[str, Any] = {
@@ -945,6 +1075,8 @@ def solve_one_pose(
         "turn": turn,
         "iterations": iterations,
     }
+    if extra:
+        out.update(extra)
     if rt.tool_change_pose is not None:
         out["tool_change"] = dict(rt.tool_change_pose)
     if rt.region is not None:
@@ -1012,6 +1144,7 @@ def _batch_route_pose(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.floa
     abc = poses.abc_from_matrix(command[:, :3, :3], ref_abc[b.rows[sel]])
     pose_rows = np.concatenate([command[:, :3, 3], abc], axis=1).tolist()
     trained = rt.configs.statuses
+    tol, u_std, u_bound = b.uncertainty_rows(q[sel], C[:, :3, 3])
     for k, j in enumerate(b.rows[sel].tolist()):
         i = int(sel[k])
         s_k, t_k = int(status[k]), int(turn[k])
@@ -1021,8 +1154,8 @@ def _batch_route_pose(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.floa
             b.out[j] = _extrapolation(float(dist.reshape(-1)[k]), rt.threshold)
         elif limit is not None and norms[k] > limit:
             b.out[j] = _limit(float(norms[k]), limit)
-        elif olimit is not None and angles[k] > olimit:
-            b.out[j] = _orientation_refusal(float(angles[k]), olimit)
+        elif (late := _pose_late_refusal(olimit, float(angles[k]), tol, u_bound, k)) is not None:
+            b.out[j] = late
         else:
             res: dict[str, Any] = {
                 "pose": dict(zip("xyzabc", pose_rows[k], strict=True)),
@@ -1036,6 +1169,7 @@ def _batch_route_pose(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.floa
                 "turn": t_k,
                 "iterations": int(iters[i]),
             }
+            res.update(_uncertainty_row(u_std, u_bound, k))
             if rt.tool_change_pose is not None:
                 res["tool_change"] = dict(rt.tool_change_pose)
             if rt.region is not None:

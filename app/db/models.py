@@ -66,6 +66,19 @@ class Robot(Base):
     )
 
 
+class CompensationSettings(Base):
+    """A robot's compensation settings, updated in place (not the controller's model, so
+    no new robot version): ``tolerance_mm`` (the largest accepted ``bound_95_mm`` of an
+    answer; None: off) and per-region overrides ``regions`` (region name -> mm)."""
+
+    __tablename__ = "compensation_settings"
+
+    robot_id: Mapped[int] = mapped_column(ForeignKey("robots.id"), primary_key=True)
+    tolerance_mm: Mapped[float | None] = mapped_column(Float)
+    regions: Mapped[dict] = mapped_column(default=dict)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
 class BaseFrame(Base):
     """A calibrated World_T_BR; one row per calibration, the newest ``is_current``."""
 

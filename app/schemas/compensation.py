@@ -24,15 +24,39 @@ class ConfigurationHint(BaseModel):
     turn: int | None = Field(None, ge=0, le=63, description="KUKA T / 840D TU bits")
 
 
+TOLERANCE_DOC = (
+    "largest accepted bound_95_mm (mm) of an answer: tightens the robot's/region's "
+    "compensation setting, never widens it; above it the answer is refused (uncertain)"
+)
+UNCERTAINTY_DOC = (
+    "add predicted_error_std and bound_95_mm to the answer (always added when a tolerance "
+    "applies); default false: the uncertainty is not computed"
+)
+
+
 class CompensateRequest(ConfigurationHint):
     pose: PoseIn = Field(description="desired frame of the default tool, robot base frame")
     model_id: Id | None = Field(None, description="default: the robot's active model")
+    uncertainty: bool = Field(False, description=UNCERTAINTY_DOC)
+    tolerance_mm: float | None = Field(None, gt=0, le=1000, description=TOLERANCE_DOC)
 
 
 class CompensateOut(BaseModel):
     pose: Pose = Field(description="compensated frame to command with the default tool")
     correction: list[float] = Field(description="c - p, mm, base frame")
     predicted_error: list[float] = Field(description="e(q(c)), mm, base frame")
+    predicted_error_std: list[float] | None = Field(
+        None,
+        description="standard deviation (mm, per base-frame axis x, y, z) of the position "
+        "error left after compensating (model uncertainty and repeatability, calibrated at "
+        "training); present when asked (uncertainty) or when a tolerance applies",
+    )
+    bound_95_mm: float | None = Field(
+        None,
+        description="radius (mm) r with P(|remaining 3-D position error| <= r) = 0.95 from "
+        "the full covariance (about 2.80 sigma for isotropic errors, not 1.96 sigma); present "
+        "with predicted_error_std",
+    )
     tool_change: Pose | None = Field(None, description="Step 5: Tm^-1 . T0, when Tm != T0")
     orientation_correction: list[float] | None = Field(
         None,
@@ -103,6 +127,29 @@ class BatchRequest(BaseModel):
         ),
     ]
     model_id: Id | None = None
+    uncertainty: bool = Field(False, description=UNCERTAINTY_DOC)
+    tolerance_mm: float | None = Field(
+        None, gt=0, le=1000, description=TOLERANCE_DOC + " (one for every item)"
+    )
+
+
+class CompensationSettingsIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    tolerance_mm: float | None = Field(
+        None,
+        description="largest accepted bound_95_mm (mm) of an answer; null (default): off",
+    )
+    regions: dict[str, float | None] = Field(
+        default_factory=dict, description="region name -> its own tolerance_mm (mm)"
+    )
+
+
+class CompensationSettingsOut(BaseModel):
+    robot_id: int
+    tolerance_mm: float | None = Field(description="mm; null: no tolerance (the default)")
+    regions: dict[str, float] = Field(description="region name -> tolerance_mm (mm)")
+    configured: bool = Field(description="false: nothing stored, the defaults apply")
 
 
 class BatchError(BaseModel):

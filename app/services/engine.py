@@ -43,10 +43,12 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.compensation import solver
 from app.compensation.hints import NO_HINT, Hint
 from app.compensation.solver import Plan, RefusalError
+from app.compensation.uncertainty import Tolerance
 from app.db.models import ErrorModelRow, Robot
 from app.errors import ProblemError
 from app.kinematics import poses
 from app.pcs.nc import NcBudgetError, NcLimitError, check_deadline
+from app.services import compensation_settings
 from app.services import pcs as pcs_service
 from app.services import robots as robot_service
 from app.services.audit.batch import DETAIL_MAX_POSES, BatchAudit
@@ -83,6 +85,8 @@ class Prepared:
     plan: Plan
     stale: tuple[str, ...] = ()
     checked_at: float = field(default_factory=time.monotonic)
+    tolerance: Tolerance = field(default_factory=Tolerance)
+    """The robot's ``tolerance_mm`` compensation settings, re-read with the staleness."""
 
     @property
     def model_id(self) -> int:
@@ -100,6 +104,17 @@ class CompensationRequest:
     pose: Sequence[float]
     model_id: int | None = None
     hint: Hint = NO_HINT
+    uncertainty: bool = False
+    """Add ``predicted_error_std`` and ``bound_95_mm`` (always when a tolerance applies)."""
+    tolerance_mm: float | None = None
+    """The request's tolerance (mm): tightens the robot's/region's setting, never widens it."""
+
+    def tolerance(self, prep: Prepared) -> Tolerance | None:
+        """The effective tolerances of this request with ``prep``'s settings (None: none)."""
+        t = prep.tolerance
+        if self.tolerance_mm is None and not t.is_set:
+            return None
+        return Tolerance(t.robot_mm, t.regions_mm, self.tolerance_mm)
 
 
 class CompensationEngine:
@@ -187,6 +202,7 @@ class CompensationEngine:
             prep = Prepared(prep.robot, prep.row, prep.plan)  # re-checked below
         row = db.get(ErrorModelRow, prep.model_id)
         prep.stale = tuple(staleness(db=db, row=row)) if row is not None else ()
+        prep.tolerance = compensation_settings.tolerance_of(db, robot_id)
         prep.checked_at = time.monotonic()
         if prep.stale and model_id != active:
             raise ProblemError(
@@ -243,7 +259,13 @@ class CompensationEngine:
     def solve(self, prep: Prepared, req: CompensationRequest) -> dict[str, Any]:
         """The solver's answer for one request with ``prep``, or ProblemError (422 code)."""
         try:
-            out = solver.solve_one(prep.plan, req.pose, req.hint)
+            out = solver.solve_one(
+                prep.plan,
+                req.pose,
+                req.hint,
+                uncertainty=req.uncertainty,
+                tolerance=req.tolerance(prep),
+            )
         except RefusalError as exc:
             raise problem(exc) from None
         if prep.stale:
@@ -311,12 +333,21 @@ class CompensationEngine:
         who: str | None,
         role: str | None,
         audit: bool = True,
+        uncertainty: bool = False,
+        tolerance_mm: float | None = None,
     ) -> tuple[Prepared, list[dict[str, Any] | ProblemError]]:
         """Many requests with one model: per item the answer or its ProblemError, in order
         (an error preparing the model raises it for the whole batch); audited once, by
         :meth:`audit_batch` (``audit=False``: the caller calls it, with the bodies)."""
         prep = self.prepare(db, robot_id, model_id, role=role)
-        answers = solver.solve_batch(prep.plan, [p for p, _ in items], [h for _, h in items])
+        tol = CompensationRequest((), tolerance_mm=tolerance_mm).tolerance(prep)
+        answers = solver.solve_batch(
+            prep.plan,
+            [p for p, _ in items],
+            [h for _, h in items],
+            uncertainty=uncertainty,
+            tolerance=tol,
+        )
         warnings = prep.warnings()
         out: list[dict[str, Any] | ProblemError] = []
         for a in answers:
@@ -442,7 +473,8 @@ class CompensationEngine:
             return self.prepare(db, robot_id, None)
 
         def answer(prep: Prepared, pose: Sequence[float], hint: Hint) -> dict[str, Any]:
-            return self._solve_strict(prep, CompensationRequest(pose, None, hint))
+            # the R block carries the bound (one more R value): always computed here
+            return self._solve_strict(prep, CompensationRequest(pose, None, hint, True))
 
         res = pcs_service.exchange_block(
             st, layout or st.layout, pcs_service.clean_block(block), prep_of, answer
@@ -589,4 +621,8 @@ def _request_json(req: CompensationRequest) -> dict[str, Any]:
         out["status"] = h.status
     if h.turn is not None:
         out["turn"] = h.turn
+    if req.uncertainty:
+        out["uncertainty"] = True
+    if req.tolerance_mm is not None:
+        out["tolerance_mm"] = req.tolerance_mm
     return out

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from sqlalchemy.orm import Session
 
 from app.compensation.base import Compensator, jsonable
-from app.compensation.crossval import cross_validate_model
+from app.compensation.crossval import calibrate_uncertainty, cross_validate_model
 from app.compensation.orientation import (
     KUKA_TOOL_AXIS,
     ORIENTATION_PARAM,
@@ -241,8 +241,11 @@ def fit_and_cross_validate(db: Session, row: ErrorModelRow) -> tuple[Compensator
         k=folds,
         sample_regions=labels,
         progress=report,
+        uncertainty=True,
     )
     out = cv.to_dict(ts.region_names)
+    # the 95 % bound calibrated on the held-out predictions (app.compensation.uncertainty)
+    out["uncertainty"] = calibrate_uncertainty(model, cv).metrics()
     if isinstance(model, PoseErrorModel):
         assert isinstance(model, PoseErrorModel) and ts.orientation_errors is not None
         out["orientation"] = cross_validate_orientation(
@@ -304,6 +307,10 @@ def train(db: Session, row: ErrorModelRow) -> None:
             "cv_mean_mm": cv["mean_mm"],
             "cv_max_mm": cv["max_mm"],
             "cv_rms_mm": cv["rms_mm"],
+            "cv_bound95_coverage": cv["uncertainty"]["cv_coverage"],
+            "cv_bound95_coverage_raw": cv["uncertainty"]["cv_coverage_raw"],
+            "cv_bound95_mean_mm": cv["uncertainty"]["cv_mean_bound_mm"],
+            "uncertainty_scale": cv["uncertainty"]["scale"],
             **(
                 {
                     "cv_orientation_mean_deg": cv["orientation"]["angle_after"]["mean_deg"],

@@ -26,8 +26,12 @@ from app.schemas.compensation import (
     BatchRequest,
     CompensateOut,
     CompensateRequest,
+    CompensationSettingsIn,
+    CompensationSettingsOut,
     ConfigurationHint,
 )
+from app.services import compensation_settings
+from app.services import robots as robot_service
 from app.services.engine import CompensationEngine, CompensationRequest
 
 router = APIRouter(prefix="/api/v1", tags=["compensation"])
@@ -49,7 +53,13 @@ async def compensate(
     data); 422 with a ``code`` when refused. The answer names the joints and S/T it was
     solved in."""
     engine: CompensationEngine = request.app.state.compensation
-    req = CompensationRequest(pose=body.pose.as_list(), model_id=body.model_id, hint=_hint(body))
+    req = CompensationRequest(
+        pose=body.pose.as_list(),
+        model_id=body.model_id,
+        hint=_hint(body),
+        uncertainty=body.uncertainty,
+        tolerance_mm=body.tolerance_mm,
+    )
     out = await engine.compensate_async(robot_id, req, who=who.name, role=who.role)
     # validated and serialised once (FastAPI would validate the model again, then dump it);
     # the bytes are those of ``response_model`` (by alias, nothing excluded)
@@ -85,7 +95,15 @@ def compensate_batch(
     engine: CompensationEngine = request.app.state.compensation
     items = [(it.as_list(), _hint(it)) for it in body.poses]
     prep, answers = engine.compensate_batch(
-        db, robot_id, items, model_id=body.model_id, who=who.name, role=who.role, audit=False
+        db,
+        robot_id,
+        items,
+        model_id=body.model_id,
+        who=who.name,
+        role=who.role,
+        audit=False,
+        uncertainty=body.uncertainty,
+        tolerance_mm=body.tolerance_mm,
     )
     results = [
         BatchItem(index=i, error=BatchError(status=a.status, code=a.code, detail=a.detail))
@@ -105,6 +123,30 @@ def compensate_batch(
         response_body=bytes(response.body),
     )
     return response
+
+
+@router.get("/robots/{robot_id}/compensation-settings", response_model=CompensationSettingsOut)
+def get_compensation_settings(
+    robot_id: PathId, db: SessionDep, _: HmiDep
+) -> CompensationSettingsOut:
+    """The robot's compensation settings: ``tolerance_mm`` (null, the default: off) and
+    per-region overrides."""
+    robot_service.get_robot(db=db, robot_id=robot_id)
+    st = compensation_settings.get_settings(db, robot_id)
+    return CompensationSettingsOut(robot_id=robot_id, **st)
+
+
+@router.put("/robots/{robot_id}/compensation-settings", response_model=CompensationSettingsOut)
+def put_compensation_settings(
+    robot_id: PathId, body: CompensationSettingsIn, db: SessionDep, _: EngineerDep
+) -> CompensationSettingsOut:
+    """Replace the robot's compensation settings (updated in place, no new robot version);
+    every replica applies them within the active-model TTL. An answer whose ``bound_95_mm``
+    exceeds its tolerance is refused with ``uncertain``."""
+    robot_service.get_robot(db=db, robot_id=robot_id)
+    st = compensation_settings.put_settings(db, robot_id, body.tolerance_mm, body.regions)
+    db.commit()
+    return CompensationSettingsOut(robot_id=robot_id, **st)
 
 
 @router.get("/audit", response_model=AuditPage)
