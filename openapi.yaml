@@ -203,6 +203,163 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+  /api/v1/robots/{robot_id}/compensation-settings:
+    get:
+      tags:
+      - compensation
+      summary: Get Compensation Settings
+      description: 'The robot''s compensation settings: ``tolerance_mm`` (null, the default: off) and
+
+        per-region overrides.'
+      operationId: get_compensation_settings
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: robot_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 1
+          title: Robot Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CompensationSettingsOut'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Conflict
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+    put:
+      tags:
+      - compensation
+      summary: Put Compensation Settings
+      description: 'Replace the robot''s compensation settings (updated in place, no new robot version);
+
+        every replica applies them within the active-model TTL. An answer whose ``bound_95_mm``
+
+        exceeds its tolerance is refused with ``uncertain``.'
+      operationId: put_compensation_settings
+      security:
+      - APIKeyHeader: []
+      parameters:
+      - name: robot_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 2147483647
+          minimum: 1
+          title: Robot Id
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/CompensationSettingsIn'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CompensationSettingsOut'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '403':
+          description: Forbidden
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '409':
+          description: Conflict
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: Unsupported Media Type
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: Service Unavailable
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /api/v1/audit:
     get:
       tags:
@@ -5092,6 +5249,22 @@ components:
             minimum: 1.0
           - type: 'null'
           title: Model Id
+        uncertainty:
+          type: boolean
+          title: Uncertainty
+          description: 'add predicted_error_std and bound_95_mm to the answer (always added when a tolerance
+            applies); default false: the uncertainty is not computed'
+          default: false
+        tolerance_mm:
+          anyOf:
+          - type: number
+            maximum: 1000.0
+            exclusiveMinimum: 0.0
+          - type: 'null'
+          title: Tolerance Mm
+          description: 'largest accepted bound_95_mm (mm) of an answer: tightens the robot''s/region''s
+            compensation setting, never widens it; above it the answer is refused (uncertain) (one for
+            every item)'
       additionalProperties: false
       type: object
       required:
@@ -5356,6 +5529,23 @@ components:
           type: array
           title: Predicted Error
           description: e(q(c)), mm, base frame
+        predicted_error_std:
+          anyOf:
+          - items:
+              type: number
+            type: array
+          - type: 'null'
+          title: Predicted Error Std
+          description: standard deviation (mm, per base-frame axis x, y, z) of the position error left
+            after compensating (model uncertainty and repeatability, calibrated at training); present
+            when asked (uncertainty) or when a tolerance applies
+        bound_95_mm:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Bound 95 Mm
+          description: radius (mm) r with P(|remaining 3-D position error| <= r) = 0.95 from the full
+            covariance (about 2.80 sigma for isotropic errors, not 1.96 sigma); present with predicted_error_std
         tool_change:
           anyOf:
           - $ref: '#/components/schemas/Pose'
@@ -5462,11 +5652,73 @@ components:
           - type: 'null'
           title: Model Id
           description: 'default: the robot''s active model'
+        uncertainty:
+          type: boolean
+          title: Uncertainty
+          description: 'add predicted_error_std and bound_95_mm to the answer (always added when a tolerance
+            applies); default false: the uncertainty is not computed'
+          default: false
+        tolerance_mm:
+          anyOf:
+          - type: number
+            maximum: 1000.0
+            exclusiveMinimum: 0.0
+          - type: 'null'
+          title: Tolerance Mm
+          description: 'largest accepted bound_95_mm (mm) of an answer: tightens the robot''s/region''s
+            compensation setting, never widens it; above it the answer is refused (uncertain)'
       additionalProperties: false
       type: object
       required:
       - pose
       title: CompensateRequest
+    CompensationSettingsIn:
+      properties:
+        tolerance_mm:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Tolerance Mm
+          description: 'largest accepted bound_95_mm (mm) of an answer; null (default): off'
+        regions:
+          additionalProperties:
+            anyOf:
+            - type: number
+            - type: 'null'
+          type: object
+          title: Regions
+          description: region name -> its own tolerance_mm (mm)
+      additionalProperties: false
+      type: object
+      title: CompensationSettingsIn
+    CompensationSettingsOut:
+      properties:
+        robot_id:
+          type: integer
+          title: Robot Id
+        tolerance_mm:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Tolerance Mm
+          description: 'mm; null: no tolerance (the default)'
+        regions:
+          additionalProperties:
+            type: number
+          type: object
+          title: Regions
+          description: region name -> tolerance_mm (mm)
+        configured:
+          type: boolean
+          title: Configured
+          description: 'false: nothing stored, the defaults apply'
+      type: object
+      required:
+      - robot_id
+      - tolerance_mm
+      - regions
+      - configured
+      title: CompensationSettingsOut
     DHRow:
       properties:
         a:

@@ -208,7 +208,7 @@ def batch(d: dict[str, Any]) -> tuple[dict[str, Any], list[list[float]]]:
     P = base.tolist()
     out: dict[str, Any] = {"n": len(P)}
     hints = [Hint(joints=d["seed"].tolist())] * len(P)
-    for kind in ("kriging", "elm"):
+    for kind in [k for k in ("kriging", "elm") if k in KINDS]:
         model, _ = _fit(kind, d, 1000)
         plan = _plan(model, d)
         solver.solve_batch(plan, P[:100])
@@ -346,7 +346,7 @@ def markdown(res: dict[str, Any]) -> str:
         "| max joint diff vs single path (deg) |",
         "|---|---|---|---|---|---|---|",
     ]
-    for kind in ("kriging", "elm"):
+    for kind in [k for k in ("kriging", "elm") if k in b]:
         r = b[kind]
         lines.append(
             f"| {kind} | {r['cpu_s']} | {r['wall_s']} | {r['refused']} | {r['hinted_cpu_s']} | "
@@ -382,7 +382,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--requests", type=int, default=2000)
     ap.add_argument("--threads", type=int, default=4)
     ap.add_argument("--no-http", action="store_true")
+    ap.add_argument("--kinds", help="comma-separated model kinds (default: all)")
+    ap.add_argument("--results-dir", type=Path, help="write latency.json/.md there instead")
     args = ap.parse_args(argv)
+    global KINDS, RESULTS
+    if args.kinds:
+        KINDS = tuple(k for k in args.kinds.split(",") if k)
+    if args.results_dir:
+        RESULTS = args.results_dir
     cmd = "python bench/latency.py" + (f" --previous {args.previous}" if args.previous else "")
     res: dict[str, Any] = {
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),

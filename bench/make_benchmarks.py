@@ -387,6 +387,13 @@ SECTIONS: tuple[Section, ...] = (
         included_markdown("latency.md"),
     ),
     Section(
+        "Uncertainty: coverage of the 95 % bound, tolerance refusal",
+        "bench/uncertainty.py",
+        "ROBOPCS_IPA_DATA=/path/to/ipa-ur10 python bench/uncertainty.py",
+        ("uncertainty.md", "uncertainty.json"),
+        included_markdown("uncertainty.md"),
+    ),
+    Section(
         "Request guards: rate limit (in process, Redis) and JSON guard",
         "bench/guards.py",
         _command("guards.json", "python bench/guards.py"),

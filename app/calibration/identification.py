@@ -474,3 +474,24 @@ def identify(
         covariance=cov,
         sigma_mm=sigma,
     )
+
+
+def tcp_jacobian(
+    robot: RobotKinematics,
+    tool: ArrayLike,
+    names: Sequence[str],
+    values: Sequence[float],
+    joints_deg: ArrayLike,
+) -> NDArray[np.float64]:
+    """d p / d x (m, 3, k) of the TCP position (campaign base frame, mm) at joints (m, 6) deg
+    with respect to the identified corrections ``names`` (mm and rad, the units of
+    :attr:`IdentificationResult.covariance`), evaluated at the identified ``values`` (mm or
+    deg, as :attr:`IdentificationResult.values`) of the nominal ``robot``/``tool``: what
+    propagates the identification covariance to a predicted position, ``J C J^T``."""
+    chain = _Chain(robot, np.asarray(tool, dtype=float), names)
+    x = np.array(values, dtype=float)
+    x[chain.is_angle] = np.radians(x[chain.is_angle])
+    q = np.atleast_2d(np.asarray(joints_deg, dtype=float))
+    _, J = chain.positions_jacobian(x, q)
+    assert J is not None
+    return J

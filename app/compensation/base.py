@@ -632,6 +632,14 @@ class ErrorModel(ABC):
         stand-in answers). Kinds with a variance of their own override it."""
         return None
 
+    def _raw_cov_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """Uncalibrated covariances (m, 3, 3) mm^2 at model-space inputs, or None (the
+        stand-in answers): by default the per-axis variances as a diagonal."""
+        from app.compensation.uncertainty import diag_cov
+
+        var = self._raw_variance_inputs(X)
+        return None if var is None else diag_cov(var)
+
     def _fit_uncertainty(self, X: NDArray[np.float64], errors_mm: NDArray[np.float64]) -> None:
         """The uncalibrated state after fit: the stand-in's ``a`` is the training residual
         variance per axis, ``b = 0`` (calibration replaces both)."""
@@ -661,18 +669,18 @@ class ErrorModel(ABC):
         a single (6,)/(3,) query gives (3, 3). ``raw``: without the calibration scale."""
         from app.compensation.uncertainty import diag_cov
 
-        single = np.ndim(joints_deg if self.input_space == "joints" else nominal_xyz_mm) == 1
+        ref = joints_deg if self.input_space == "joints" else nominal_xyz_mm
+        single = ref is not None and np.ndim(ref) == 1
         X = self._to_inputs(joints_deg, nominal_xyz_mm)
-        var = self._raw_variance_inputs(X)
+        cov = self._raw_cov_inputs(X)
         u = self.uncertainty
-        if var is None:
+        if cov is None:
             a = np.asarray(u.get("standin_a_mm2", [math.inf] * 3), dtype=float)
             b = np.asarray(u.get("standin_b_mm2", [0.0] * 3), dtype=float)
             d = self.extrapolation_distance(joints_deg, nominal_xyz_mm).reshape(-1, 1)
-            var = a[None, :] + b[None, :] * d**2
+            cov = diag_cov(a[None, :] + b[None, :] * d**2)
         if not raw:
-            var = var * float(u.get("scale", 1.0))
-        cov = diag_cov(var)
+            cov = cov * float(u.get("scale", 1.0))
         return cov[0] if single else cov
 
     @abstractmethod

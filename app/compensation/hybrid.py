@@ -210,8 +210,8 @@ class HybridErrorModel(_NeedsKinematics):
 
     @property
     def uncertainty_method(self) -> str:
-        """The residual model's variance where it has one ("residual_kriging_variance"),
-        else the stand-in. The identification covariance is not propagated (not kept)."""
+        """The residual model's variance where it has one ("residual_kriging_variance",
+        with the identification covariance propagated on top), else the stand-in."""
         if self.residuals and self.residuals[0].uncertainty_method == "kriging_variance":
             return "residual_kriging_variance"
         return "distance_standin"
@@ -237,6 +237,15 @@ class HybridErrorModel(_NeedsKinematics):
             if len(rows):
                 out[rows] = at(model, X[rows])
         return out
+
+    def _raw_cov_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The residual model's variances (diagonal) plus the identification covariance
+        propagated through the Jacobian, ``J C J^T`` (when the artifact keeps it), mm^2."""
+        cov = super()._raw_cov_inputs(X)
+        if cov is None or self.identified is None:
+            return cov
+        ident = self.identified.error_cov(X)
+        return cov if ident is None else cov + ident
 
     def _residual_at(self, model: ErrorModel, X: NDArray[np.float64]) -> NDArray[np.float64]:
         assert self.identified is not None

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from app.calibration.errors import CalibrationError
-from app.calibration.identification import identify, parameter_names
+from app.calibration.identification import identify, parameter_names, tcp_jacobian
 from app.compensation.base import (
     ErrorModel,
     ModelFitError,
@@ -165,6 +165,23 @@ class IdentifiedKinematics:
     """Identified DH (+ beta), base_T_0 including the identified base correction."""
     identified_tool: NDArray[np.float64]
     """Identified W_T_T (rotation kept from the campaign tool)."""
+    names: tuple[str, ...] = ()
+    """The identified corrections (order of ``covariance``); empty: not kept (older artifact)."""
+    values: tuple[float, ...] = ()
+    """Their identified values (mm or deg)."""
+    covariance: NDArray[np.float64] | None = None
+    """(k, k) identification covariance of the corrections in mm and rad; None: not kept."""
+    sigma_mm: float = float("nan")
+    """Residual noise sigma per coordinate (mm) of the identification."""
+
+    def error_cov(self, joints_deg: ArrayLike) -> NDArray[np.float64] | None:
+        """(m, 3, 3) mm^2: the identification covariance propagated to the predicted
+        position, ``J C J^T`` (:func:`app.calibration.identification.tcp_jacobian`); None
+        when the covariance was not kept."""
+        if self.covariance is None or not self.names:
+            return None
+        J = tcp_jacobian(self.nominal, self.nominal_tool, self.names, self.values, joints_deg)
+        return np.einsum("mik,kl,mjl->mij", J, self.covariance, J)
 
     @cached_property
     def _dh_tables(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -188,6 +205,11 @@ class IdentifiedKinematics:
         out |= {f"identified_{k}": v for k, v in robot_to_arrays(self.identified).items()}
         out["nominal_tool"] = np.array(self.nominal_tool, dtype=float)
         out["identified_tool"] = np.array(self.identified_tool, dtype=float)
+        if self.covariance is not None and self.names:
+            out["ident_covariance"] = np.asarray(self.covariance, dtype=float)
+            out["ident_values"] = np.asarray(self.values, dtype=float)
+            out["ident_names"] = np.array(self.names, dtype=str)
+            out["ident_sigma_mm"] = np.array([self.sigma_mm])
         return out
 
     @classmethod
@@ -197,11 +219,16 @@ class IdentifiedKinematics:
                 arrays[f"{prefix}_dh"], arrays[f"{prefix}_limits"], arrays[f"{prefix}_base_T_0"]
             )
 
+        kept = "ident_covariance" in arrays
         return cls(
             nominal=robot("nominal"),
             nominal_tool=np.array(arrays["nominal_tool"], dtype=float),
             identified=robot("identified"),
             identified_tool=np.array(arrays["identified_tool"], dtype=float),
+            names=tuple(str(n) for n in arrays["ident_names"]) if kept else (),
+            values=tuple(float(v) for v in arrays["ident_values"]) if kept else (),
+            covariance=np.array(arrays["ident_covariance"], dtype=float) if kept else None,
+            sigma_mm=float(arrays["ident_sigma_mm"][0]) if kept else float("nan"),
         )
 
 
@@ -261,6 +288,10 @@ def identify_kinematics(
         nominal_tool=np.array(tool, dtype=float),
         identified=res.robot,
         identified_tool=np.array(res.tool, dtype=float),
+        names=tuple(res.identified),
+        values=tuple(float(res.values[n]) for n in res.identified),
+        covariance=np.asarray(res.covariance, dtype=float),
+        sigma_mm=float(res.sigma_mm),
     )
     diagnostics = {
         "identified": list(res.identified),
@@ -340,6 +371,25 @@ class KinematicErrorModel(_NeedsKinematics):
     def _predict_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
         assert self.identified is not None
         return self.identified.error(X)
+
+    @property
+    def uncertainty_method(self) -> str:
+        """The identification covariance propagated through the Jacobian plus the residual
+        noise (``propagated_covariance``); the stand-in for artifacts without it."""
+        if self.identified is not None and self.identified.covariance is not None:
+            return "propagated_covariance"
+        return "distance_standin"
+
+    def _raw_cov_inputs(self, X: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """``J C J^T + sigma^2 I`` (m, 3, 3) mm^2 at joints X (module doc of
+        :mod:`app.compensation.uncertainty`), or None (the stand-in)."""
+        if self.identified is None:
+            return None
+        cov = self.identified.error_cov(X)
+        if cov is None:
+            return None
+        s2 = self.identified.sigma_mm**2 if np.isfinite(self.identified.sigma_mm) else 0.0
+        return cov + s2 * np.eye(3)[None]
 
     def _state(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
         assert self.identified is not None

@@ -409,7 +409,9 @@ class KrigingModel(ErrorModel):
                 K[n, :n] = K[:n, n] = 1.0
                 K[n, n] = 0.0
                 with _one_blas_thread():
-                    by_key[key] = np.linalg.pinv(K, rcond=1e-13, hermitian=True)
+                    by_key[key] = np.asarray(
+                        np.linalg.pinv(K, rcond=1e-13, hermitian=True), dtype=np.float64
+                    )
             out.append(by_key[key])
         self._kinv = out
         return out

@@ -102,7 +102,7 @@ CODE_MEANINGS: dict[str, str] = {
     "within the data: send them",
     "configuration_not_trained": "the requested STAT/TU is not among the model's training "
     "configurations",
-    "uncertain": "the answer's uncertainty bound is above the limit",
+    "uncertain": "the answer's bound_95_mm is above tolerance_mm (compensation settings)",
     "orientation_limit": "the orientation correction is larger than the limit",
     "frame_mismatch": "the NC's active frame (R[B+29..B+34]) differs from base_T_wcs",
     "tool_mismatch": "the active D number is not mapped, or not the tool the answer is for",
@@ -210,7 +210,13 @@ SLOTS: tuple[Slot, ...] = (
     Slot(38, 38, "robopcs", "STAT the answer was solved in"),
     Slot(39, 39, "robopcs", "TU the answer was solved in"),
     Slot(40, 45, "robopcs", "axis values A1..A6 (deg) the answer was solved in"),
-    Slot(46, 46, "robopcs", "bound_95_mm of the answer (-1 = not computed)"),
+    Slot(
+        46,
+        46,
+        "robopcs",
+        "bound_95_mm of the answer: radius (mm) holding the remaining 3-D position error with "
+        "probability 0.95 (-1 = the model has none)",
+    ),
     Slot(
         47, 49, "robopcs", "orientation correction, rotation vector (deg, base frame; 0 0 0 = none)"
     ),

@@ -238,6 +238,13 @@ class CompensationEngine:
         )
         return Prepared(snapshot(robot), snapshot(row), plan)
 
+    def settings_changed(self, robot_id: int) -> None:
+        """The robot's compensation settings were PUT on this replica: its kept preparations
+        re-read them on their next use (other replicas within the TTL)."""
+        for key, prep in list(self._plans.items()):
+            if key[0] == robot_id:
+                prep.checked_at = -float("inf")
+
     def _in_session(self, fn: Callable[[Session], T]) -> T:
         with self.sessions() as db:
             return fn(db)

@@ -138,7 +138,11 @@ def get_compensation_settings(
 
 @router.put("/robots/{robot_id}/compensation-settings", response_model=CompensationSettingsOut)
 def put_compensation_settings(
-    robot_id: PathId, body: CompensationSettingsIn, db: SessionDep, _: EngineerDep
+    robot_id: PathId,
+    body: CompensationSettingsIn,
+    request: Request,
+    db: SessionDep,
+    _: EngineerDep,
 ) -> CompensationSettingsOut:
     """Replace the robot's compensation settings (updated in place, no new robot version);
     every replica applies them within the active-model TTL. An answer whose ``bound_95_mm``
@@ -146,6 +150,7 @@ def put_compensation_settings(
     robot_service.get_robot(db=db, robot_id=robot_id)
     st = compensation_settings.put_settings(db, robot_id, body.tolerance_mm, body.regions)
     db.commit()
+    request.app.state.compensation.settings_changed(robot_id)  # this replica: at once
     return CompensationSettingsOut(robot_id=robot_id, **st)
 
 

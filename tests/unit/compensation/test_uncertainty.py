@@ -95,3 +95,41 @@ def test_calibration_scales_an_overconfident_model_to_95_percent() -> None:
     assert cal.coverage == pytest.approx(0.95, abs=0.005)
     ok = calibrate("kriging_variance", r, diag_cov(np.full((2000, 3), 0.1**2)), None)
     assert ok.scale == 1.0  # already calibrated: kept
+
+
+def test_tolerance_region_overrides_robot_and_request_only_tightens() -> None:
+    from app.compensation.uncertainty import Tolerance
+
+    t = Tolerance(0.25, (("r1", 0.5),), None)
+    assert t.for_region(None) == 0.25 and t.for_region("r1") == 0.5
+    assert Tolerance(0.25, (), 1.0).for_region(None) == 0.25  # a request cannot widen
+    assert Tolerance(0.25, (), 0.1).for_region(None) == 0.1
+    assert Tolerance().for_region(None) is None and not Tolerance().is_set
+
+
+def test_kinematic_covariance_is_the_identification_propagated(field, train, test_set) -> None:
+    from app.calibration.identification import _Chain, tcp_jacobian
+    from app.compensation import create_model, load_model
+
+    q, p, e = train
+    rng = np.random.default_rng(5)
+    m = create_model("kinematic", kinematics=(field.nominal, field.tool))
+    m.fit(q, p, e + rng.normal(0, 0.02, e.shape))
+    ident = m.identified
+    assert m.uncertainty_method == "propagated_covariance" and ident.covariance is not None
+    qt, pt, _ = test_set
+    J = tcp_jacobian(ident.nominal, ident.nominal_tool, ident.names, ident.values, qt[:4])
+    # the Jacobian against central differences of the chain's positions (mm, rad)
+    chain = _Chain(ident.nominal, ident.nominal_tool, ident.names)
+    x = np.array(ident.values)
+    x[chain.is_angle] = np.radians(x[chain.is_angle])
+    for j in (0, len(x) // 2, len(x) - 1):
+        h = np.zeros_like(x)
+        h[j] = 1e-6
+        dp = chain.positions_jacobian(x + h, qt[:4], with_jac=False)[0]
+        dm = chain.positions_jacobian(x - h, qt[:4], with_jac=False)[0]
+        np.testing.assert_allclose(J[:, :, j], (dp - dm) / 2e-6, atol=1e-4, rtol=1e-5)
+    want = np.einsum("mik,kl,mjl->mij", J, ident.covariance, J) + ident.sigma_mm**2 * np.eye(3)
+    np.testing.assert_allclose(m.predict_cov(qt[:4], pt[:4], raw=True), want, rtol=1e-9)
+    back = load_model(m.to_bytes())
+    np.testing.assert_allclose(back.predict_cov(qt[:4], pt[:4]), m.predict_cov(qt[:4], pt[:4]))
