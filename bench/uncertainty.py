@@ -42,6 +42,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from latency import _data
 
+from app.compensation.base import ModelFitError
 from app.compensation.crossval import calibrate_uncertainty, cross_validate_model
 from app.compensation.registry import create_model
 from app.compensation.uncertainty import bound95
@@ -177,6 +178,9 @@ def markdown(res: dict[str, Any]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in res["rows"]:
+        if "error" in r:
+            lines.append(f"| {r['data']} | {r['kind']} | fit failed: {r['error']} |" + " |" * 10)
+            continue
         lines.append(
             f"| {r['data']} | {r['kind']} | {r['method']} | {r['scale']} | "
             f"{r['cv_coverage_raw']} | "
@@ -209,7 +213,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             continue
         datasets[name] = {"how": d["how"], "n_train": len(d["train"]), "n_test": len(d["test"])}
         for kind in args.kinds.split(","):
-            row = {"data": name, **evaluate(kind, d)}
+            try:
+                row = {"data": name, **evaluate(kind, d)}
+            except ModelFitError as exc:  # reported, not hidden
+                row = {"data": name, "kind": kind, "error": str(exc)}
             print(row, flush=True)
             rows.append(row)
     res = {

@@ -66,7 +66,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lu_factor, lu_solve
 from scipy.linalg.lapack import dgecon
-from scipy.spatial.distance import pdist, squareform
+from scipy.spatial.distance import cdist, pdist, squareform
 from threadpoolctl import threadpool_limits
 
 from app.compensation import kernels
@@ -421,14 +421,7 @@ class KrigingModel(ErrorModel):
         ``sill (1 - k'^T (K_ext / sill)^-1 k')`` with ``k' = [psill rho(h / len) / sill; 1]``,
         i.e. ``psill + nugget - k^T K_ext^-1 k`` (the nugget included)."""
         kinv = self._variance_systems()
-        D = np.sqrt(
-            np.maximum(
-                (X**2).sum(1)[:, None]
-                + (self._X_train**2).sum(1)[None, :]
-                - 2.0 * X @ self._X_train.T,
-                0.0,
-            )
-        )
+        D = cdist(X, self._X_train)
         out = np.empty((len(X), 3))
         for axis, v in enumerate(self.variograms):
             if v.sill <= 0.0:

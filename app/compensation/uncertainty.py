@@ -79,7 +79,13 @@ def bound95(cov: NDArray[np.float64]) -> NDArray[np.float64]:
     out = np.full(len(flat), np.inf)
     if np.any(ok):
         lam = np.clip(np.linalg.eigvalsh(flat[ok]), 0.0, None)  # (m, 3)
-        q2 = np.quantile(lam @ _z2().T, LEVEL, axis=1)  # (m,)
+        s2 = lam @ _z2().T  # (m, QMC_POINTS) draws of |r|^2
+        # numpy's default ("linear") quantile from the two order statistics around it
+        pos = LEVEL * (QMC_POINTS - 1)
+        k = int(pos)
+        part = np.partition(s2, k, axis=1)
+        lo, hi = part[:, k], part[:, k + 1 :].min(axis=1)
+        q2 = lo + (pos - k) * (hi - lo)
         out[ok] = np.sqrt(q2)
     return out.reshape(shape)
 

@@ -568,3 +568,26 @@ def test_cross_validation_per_region_and_pooled(scenario) -> None:
     assert cv["mean_mm"] < cv["baseline_mean_mm"]
     with pytest.raises(ModelFitError, match="'omega1'"):
         _cv(regions, {1: data[1], 2: data[2]})
+
+
+def test_regional_covariance_is_each_regions_kriging_and_one_calibration(scenario) -> None:
+    from app.compensation.crossval import calibrate_uncertainty, cross_validate_model
+
+    regions, data = scenario
+    model = _fit(regions, data)
+    q, p, e, labels = _pooled(data)
+    cov = model.predict_cov(q[:6], p[:6], sample_regions=labels[:6])
+    assert cov.shape == (6, 3, 3)
+    for k in range(6):
+        sub = model.models[model._route_of[int(labels[k])]]
+        # mm^2: k^T K^-1 k cancels to ~1e-9 mm^2 near a sample (K is ill conditioned)
+        np.testing.assert_allclose(cov[k], sub.predict_cov(q[k], p[k]), rtol=1e-6, atol=1e-8)
+    cv = cross_validate_model(model.clone(), q, p, e, k=3, sample_regions=labels, uncertainty=True)
+    cal = calibrate_uncertainty(model, cv)
+    assert all(m.uncertainty["scale"] == cal.scale for m in model.models)
+    back = RegionalKrigingModel.from_bytes(model.to_bytes())
+    np.testing.assert_allclose(
+        back.predict_cov(q[:6], p[:6], sample_regions=labels[:6]),
+        model.predict_cov(q[:6], p[:6], sample_regions=labels[:6]),
+    )
+    assert back.uncertainty == model.uncertainty
