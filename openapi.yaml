@@ -2814,7 +2814,9 @@ paths:
       tags:
       - calibration
       summary: Sampling Plan
-      description: Latin hypercube sampling positions in the region's box with the centre orientation.
+      description: 'Sampling positions in the region''s box with the centre orientation: Latin hypercube
+
+        (``strategy: lhs``), or where a trained model knows least (``strategy: uncertainty``).'
       operationId: create_sampling_plan
       security:
       - APIKeyHeader: []
@@ -7755,6 +7757,19 @@ components:
             type: object
           type: array
           title: Refusals
+        strategy:
+          type: string
+          title: Strategy
+          default: lhs
+        predicted_variance_mm2:
+          anyOf:
+          - items:
+              type: number
+            type: array
+          - type: 'null'
+          title: Predicted Variance Mm2
+          description: 'strategy uncertainty: each pick''s predictive variance (trace of its covariance,
+            mm^2) when it was picked'
       type: object
       required:
       - poses
@@ -7796,6 +7811,32 @@ components:
           title: Tool
           description: 'tool used to solve joints: the region''s current tool or default'
           default: region
+        strategy:
+          type: string
+          enum:
+          - lhs
+          - uncertainty
+          title: Strategy
+          description: 'lhs: n Latin hypercube positions; uncertainty: of a Latin hypercube pool of `candidates`
+            positions, the n reachable ones (IK-feasible in a configuration the model was trained in)
+            where the model (`model_id`) knows least, picked greedily with the variance update after each
+            pick'
+          default: lhs
+        model_id:
+          anyOf:
+          - type: integer
+            maximum: 2147483647.0
+            minimum: 1.0
+          - type: 'null'
+          title: Model Id
+          description: the trained model (strategy uncertainty)
+        candidates:
+          type: integer
+          maximum: 20000.0
+          minimum: 1.0
+          title: Candidates
+          description: pool size (strategy uncertainty)
+          default: 2000
       additionalProperties: false
       type: object
       title: SamplingPlanRequest

@@ -394,6 +394,13 @@ SECTIONS: tuple[Section, ...] = (
         included_markdown("uncertainty.md"),
     ),
     Section(
+        "Sampling where the model knows least",
+        "bench/sampling.py",
+        "ROBOPCS_IPA_DATA=/path/to/ipa-ur10 python bench/sampling.py",
+        ("sampling.md", "sampling.json"),
+        included_markdown("sampling.md"),
+    ),
+    Section(
         "Request guards: rate limit (in process, Redis) and JSON guard",
         "bench/guards.py",
         _command("guards.json", "python bench/guards.py"),

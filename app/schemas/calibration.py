@@ -112,9 +112,24 @@ class SamplingPlanRequest(BaseModel):
     tool: Literal["default", "region"] = Field(
         "region", description="tool used to solve joints: the region's current tool or default"
     )
+    strategy: Literal["lhs", "uncertainty"] = Field(
+        "lhs",
+        description="lhs: n Latin hypercube positions; uncertainty: of a Latin hypercube pool "
+        "of `candidates` positions, the n reachable ones (IK-feasible in a configuration the "
+        "model was trained in) where the model (`model_id`) knows least, picked greedily with "
+        "the variance update after each pick",
+    )
+    model_id: Id | None = Field(None, description="the trained model (strategy uncertainty)")
+    candidates: int = Field(2000, ge=1, le=20_000, description="pool size (strategy uncertainty)")
 
 
 class SamplingPlanOut(BaseModel):
     poses: list[Pose]
     joints: list[list[float] | None] = Field(description="null where IK refused the pose")
     refusals: list[dict[str, Any]]
+    strategy: str = "lhs"
+    predicted_variance_mm2: list[float] | None = Field(
+        None,
+        description="strategy uncertainty: each pick's predictive variance (trace of its "
+        "covariance, mm^2) when it was picked",
+    )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from sqlalchemy import func, select
@@ -344,7 +345,16 @@ def pose_plan(
     }
 
 
-def sampling_plan(*, db: Session, robot: Robot, region: Region, body: SamplingPlanRequest) -> dict:
+def sampling_plan(
+    *,
+    db: Session,
+    robot: Robot,
+    region: Region,
+    body: SamplingPlanRequest,
+    cache: Any | None = None,
+) -> dict:
+    if body.strategy == "uncertainty":
+        return _uncertainty_plan(db=db, robot=robot, region=region, body=body, cache=cache)
     centre = np.asarray(region.center, dtype=float)
     pts = latin_hypercube_box(centre[:3], body.size_mm, body.n, seed=body.seed)
     pose_rows = np.column_stack([pts, np.broadcast_to(centre[3:], (body.n, 3))])
@@ -363,4 +373,72 @@ def sampling_plan(*, db: Session, robot: Robot, region: Region, body: SamplingPl
         "poses": [dict(zip("xyzabc", p, strict=True)) for p in pose_rows.tolist()],
         "joints": joints,
         "refusals": refusals,
+        "strategy": "lhs",
     }
+
+
+def _uncertainty_plan(
+    *, db: Session, robot: Robot, region: Region, body: SamplingPlanRequest, cache: Any
+) -> dict:
+    """``strategy: uncertainty`` (:func:`app.compensation.sampling.greedy_uncertainty`): a
+    Latin hypercube pool in the region's box at its centre orientation, solved by IK seeded
+    with the nearest training joints (the trained branch), kept where IK succeeds in a
+    configuration the model's training samples contain, then the n greedy picks."""
+    from app.compensation.sampling import SamplingError, greedy_uncertainty
+    from app.kinematics.ik import kuka_status_turn_batch
+    from app.services.models import ModelCache, loaded_model
+
+    if body.model_id is None:
+        raise invalid(["body", "model_id"], "strategy uncertainty needs a trained model_id")
+    row, model = loaded_model(db=db, cache=cache or ModelCache(), model_id=body.model_id)
+    if row.robot_id != robot.id:
+        raise invalid(["body", "model_id"], f"model {row.id} belongs to robot {row.robot_id}")
+    routes = model.routes()
+    k = next((i for i, r in enumerate(routes) if r.region_id == region.id), 0)
+    route = routes[k]
+    if len(routes) > 1 and route.region_id != region.id:
+        raise invalid(["path", "region_id"], f"model {row.id} has no route for region {region.id}")
+    sub = route.model
+    kin = kinematic_model(robot)
+    tool_T = route.tool_T
+    if tool_T is None:
+        tools = (row.trained_with or {}).get("campaigns", [])
+        tool_T = poses.pose_to_matrix(tools[0]["tool"] if tools else robot.default_tool)
+    centre = np.asarray(region.center, dtype=float)
+    pts = latin_hypercube_box(centre[:3], body.size_mm, body.candidates, seed=body.seed)
+    pose_rows = np.column_stack([pts, np.broadcast_to(centre[3:], (len(pts), 3))])
+    TJ = np.asarray(sub.train_joints, dtype=float)
+    train_xyz = kin.fk(TJ, tool_T)[:, :3, 3]
+    seeds = TJ[np.argmin(cdist_mm(pts, train_xyz), axis=1)]
+    q, codes = solve_batch(kin, poses.pose_to_matrix(pose_rows), tool_T, seed_joints_deg=seeds)
+    ok = np.array([c is None for c in codes])
+    if ok.any():
+        s_all, _t = kuka_status_turn_batch(kin, np.where(ok[:, None], q, seeds))
+        trained = set(kuka_status_turn_batch(kin, TJ)[0].tolist())
+        ok &= np.isin(s_all, list(trained))
+    cand = np.flatnonzero(ok)
+    if cand.size == 0:
+        raise ProblemError(
+            422, "no candidate in the region's box is reachable in a trained configuration",
+            code="unreachable",
+        )  # fmt: skip
+    nominal = kin.fk(q[cand], tool_T)[:, :3, 3]
+    try:
+        picks, scores = greedy_uncertainty(sub, q[cand], nominal, body.n)
+    except SamplingError as exc:
+        raise invalid(["body", "model_id"], str(exc)) from None
+    idx = cand[picks]
+    return {
+        "poses": [dict(zip("xyzabc", p, strict=True)) for p in pose_rows[idx].tolist()],
+        "joints": q[idx].tolist(),
+        "refusals": [],
+        "strategy": "uncertainty",
+        "predicted_variance_mm2": scores,
+    }
+
+
+def cdist_mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distances (len(a), len(b)) between position rows (mm)."""
+    from scipy.spatial.distance import cdist
+
+    return np.asarray(cdist(a, b))

@@ -57,7 +57,7 @@ def _setup(client):  # type: ignore[no-untyped-def]
     m = _wait(client, r.json()["id"], timeout_s=300)
     assert m["status"] == "ready", m["error"]
     assert client.post(f"/api/v1/models/{m['id']}/activate").status_code == 200
-    return rid, m, spec, seed
+    return rid, m, spec, seed, region.json()["id"]
 
 
 def _put(client, rid: int, **body):  # type: ignore[no-untyped-def]
@@ -68,7 +68,7 @@ def test_uncertainty_fields_settings_and_the_uncertain_refusal_on_every_path(cli
     from app.adapters.opcua_bridge import ServiceCompute
     from app.config import Settings
 
-    rid, model, spec, seed = _setup(client)
+    rid, model, spec, seed, region_id = _setup(client)
     u = model["metrics"]["cv"]["uncertainty"]
     assert u["method"] == "kriging_variance"
     assert 0.9 <= model["metrics"]["cv_bound95_coverage"] <= 1.0
@@ -157,3 +157,22 @@ def test_uncertainty_fields_settings_and_the_uncertain_refusal_on_every_path(cli
     ).json()["r"]
     assert int(out[str(lay.handshake)]) == rparams.HS_RESULT
     assert out[str(lay.bound_95)] == pytest.approx(bound, rel=1e-4)
+
+    # where to measure next: the n candidates the model knows least about, greedily
+    plan_url = f"/api/v1/robots/{rid}/regions/{region_id}/sampling-plan"
+    r = client.post(plan_url, json={"n": 5, "strategy": "uncertainty", "candidates": 300})
+    assert r.status_code == 422 and "model_id" in r.json()["detail"], r.text
+    r = client.post(
+        plan_url,
+        json={"n": 5, "strategy": "uncertainty", "candidates": 300, "model_id": model["id"],
+              "size_mm": [200, 200, 200]},
+    )  # fmt: skip
+    assert r.status_code == 200, r.text
+    plan = r.json()
+    assert plan["strategy"] == "uncertainty" and len(plan["poses"]) == 5
+    assert all(j is not None for j in plan["joints"])
+    v = plan["predicted_variance_mm2"]
+    assert v == sorted(v, reverse=True) and v[0] > 0
+    lhs = client.post(plan_url, json={"n": 5, "tool": "default"})
+    assert lhs.status_code == 200, lhs.text
+    assert lhs.json()["strategy"] == "lhs" and len(lhs.json()["poses"]) == 5

@@ -135,9 +135,18 @@ def queue_calibration_plan_job(
 
 @router.post("/regions/{region_id}/sampling-plan", response_model=SamplingPlanOut)
 def sampling_plan(
-    robot_id: PathId, region_id: PathId, body: SamplingPlanRequest, db: SessionDep, _: EngineerDep
+    robot_id: PathId,
+    region_id: PathId,
+    body: SamplingPlanRequest,
+    request: Request,
+    db: SessionDep,
+    _: EngineerDep,
 ) -> SamplingPlanOut:
-    """Latin hypercube sampling positions in the region's box with the centre orientation."""
+    """Sampling positions in the region's box with the centre orientation: Latin hypercube
+    (``strategy: lhs``), or where a trained model knows least (``strategy: uncertainty``)."""
     robot = get_robot(db=db, robot_id=robot_id)
     region = get_region(db=db, robot=robot, region_id=region_id)
-    return SamplingPlanOut(**service.sampling_plan(db=db, robot=robot, region=region, body=body))
+    out = service.sampling_plan(
+        db=db, robot=robot, region=region, body=body, cache=request.app.state.model_cache
+    )
+    return SamplingPlanOut(**out)

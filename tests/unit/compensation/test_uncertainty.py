@@ -133,3 +133,29 @@ def test_kinematic_covariance_is_the_identification_propagated(field, train, tes
     np.testing.assert_allclose(m.predict_cov(qt[:4], pt[:4], raw=True), want, rtol=1e-9)
     back = load_model(m.to_bytes())
     np.testing.assert_allclose(back.predict_cov(qt[:4], pt[:4]), m.predict_cov(qt[:4], pt[:4]))
+
+
+def test_greedy_uncertainty_update_is_the_kriging_system_extended_by_the_pick() -> None:
+    import copy
+
+    from app.compensation import sampling
+
+    q, p, e = _data(120)
+    m = KrigingModel().fit(q, p, e)
+    rng = np.random.default_rng(2)
+    cand = rng.uniform(-60, 60, size=(300, 6))
+    var0 = np.trace(m.predict_cov(cand, None, raw=True), axis1=1, axis2=2)
+    picks, scores = sampling.greedy_uncertainty(m, cand, np.zeros((300, 3)), 3)
+    assert picks[0] == int(np.argmax(var0))
+    assert scores == sorted(scores, reverse=True)  # variances only shrink
+    # after the first pick: the variances of the system with that sample added
+    ext = copy.copy(m)
+    ext._set_train_inputs(np.vstack([m._X_train, cand[picks[0]]]))
+    ext._kinv = None
+    var1 = ext._raw_variance_inputs(cand).sum(axis=1)
+    var1[picks[0]] = -np.inf
+    assert picks[1] == int(np.argmax(var1))
+    # the stand-in: farthest-first in the model's input space
+    idw = IDWModel().fit(q, p, e)
+    picks, _ = sampling.greedy_uncertainty(idw, cand, np.zeros((300, 3)), 2)
+    assert picks[0] == int(np.argmax(idw.extrapolation_distance(cand, None)))
