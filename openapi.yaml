@@ -7832,7 +7832,7 @@ components:
           description: the trained model (strategy uncertainty)
         candidates:
           type: integer
-          maximum: 20000.0
+          maximum: 5000.0
           minimum: 1.0
           title: Candidates
           description: pool size (strategy uncertainty)

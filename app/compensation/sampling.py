@@ -28,6 +28,8 @@ from scipy.spatial.distance import cdist
 from app.compensation.base import ErrorModel
 from app.compensation.variogram import correlation
 
+_CHUNK = 1024
+
 
 class SamplingError(ValueError):
     """A model whose variance the candidates cannot reduce."""
@@ -50,24 +52,20 @@ def _greedy_kriging(
 ) -> tuple[list[int], list[float]]:
     kinv = km._variance_systems()
     D = cdist(X, km._X_train)
-    axes: list[
-        tuple[
-            Any,
-            NDArray[np.float64],
-            NDArray[np.float64],
-            NDArray[np.float64],
-            list[NDArray[np.float64]],
-        ]
-    ] = []
+    axes: list[tuple[Any, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                     list[NDArray[np.float64]]]] = []  # fmt: skip
     for axis, v in enumerate(km.variograms):
         if v.sill <= 0.0:
             continue
         A = np.empty((len(X), D.shape[1] + 1))
         A[:, :-1] = (v.psill / v.sill) * correlation(v.kind, D / v.len_scale)
         A[:, -1] = 1.0
-        W = A @ kinv[axis]
-        var = v.sill * (1.0 - np.einsum("mi,mi->m", W, A))
-        axes.append((v, A, W, np.maximum(var, 1e-12), []))
+        q = np.empty(len(X))
+        for lo in range(0, len(X), _CHUNK):  # (chunk, n + 1) at a time: bounded memory
+            Ac = A[lo : lo + _CHUNK]
+            q[lo : lo + _CHUNK] = np.einsum("mi,mi->m", Ac @ kinv[axis], Ac)
+        var = np.maximum(v.sill * (1.0 - q), 1e-12)
+        axes.append((v, A, kinv[axis], var, []))
     picked: list[int] = []
     scores: list[float] = []
     free = np.ones(len(X), dtype=bool)
@@ -78,9 +76,11 @@ def _greedy_kriging(
         picked.append(j)
         scores.append(float(total[j]) * scale)
         free[j] = False
-        for v, A, W, var, cols in axes:
-            h = np.sqrt(np.sum((X - X[j]) ** 2, axis=1))
-            c = v.sill * ((v.psill / v.sill) * correlation(v.kind, h / v.len_scale) - W @ A[j])
+        h = np.sqrt(np.sum((X - X[j]) ** 2, axis=1))
+        for v, A, Ki, var, cols in axes:
+            c = v.sill * (
+                (v.psill / v.sill) * correlation(v.kind, h / v.len_scale) - A @ (Ki @ A[j])
+            )
             for L in cols:
                 c -= L * L[j]
             c[j] = var[j]  # the pick's own (noisy) variance

@@ -120,7 +120,7 @@ class SamplingPlanRequest(BaseModel):
         "the variance update after each pick",
     )
     model_id: Id | None = Field(None, description="the trained model (strategy uncertainty)")
-    candidates: int = Field(2000, ge=1, le=20_000, description="pool size (strategy uncertainty)")
+    candidates: int = Field(2000, ge=1, le=5000, description="pool size (strategy uncertainty)")
 
 
 class SamplingPlanOut(BaseModel):

@@ -413,9 +413,12 @@ def _uncertainty_plan(
     q, codes = solve_batch(kin, poses.pose_to_matrix(pose_rows), tool_T, seed_joints_deg=seeds)
     ok = np.array([c is None for c in codes])
     if ok.any():
-        s_all, _t = kuka_status_turn_batch(kin, np.where(ok[:, None], q, seeds))
-        trained = set(kuka_status_turn_batch(kin, TJ)[0].tolist())
-        ok &= np.isin(s_all, list(trained))
+        try:
+            s_all, _t = kuka_status_turn_batch(kin, np.where(ok[:, None], q, seeds))
+            trained = set(kuka_status_turn_batch(kin, TJ)[0].tolist())
+            ok &= np.isin(s_all, list(trained))
+        except ValueError:  # S/T are defined for DH robots only: the seeded branch stands
+            pass
     cand = np.flatnonzero(ok)
     if cand.size == 0:
         raise ProblemError(

@@ -251,7 +251,9 @@ def test_exchange_answers_the_compensated_frame_in_the_wcs(client) -> None:
         assert list(out["r"]) == answer_keys
         assert out["r"]["300"] == 3.0 and out["r"]["315"] == 0.0
         assert (out["r"]["336"], out["r"]["337"]) == (9.0, 40 + i)  # epoch, sequence echoed
-        comp = client.post(f"/api/v1/robots/{rid}/compensate", json={"pose": pose}).json()
+        comp = client.post(
+            f"/api/v1/robots/{rid}/compensate", json={"pose": pose, "uncertainty": True}
+        ).json()
         want_T = pose_matrix([comp["pose"][k] for k in "xyzabc"])
         nc_after = [out["r"][str(n)] for n in lay.compensated]
         got_T = ref_nc_to_kuka_T(nc_after, WCS)
@@ -265,7 +267,9 @@ def test_exchange_answers_the_compensated_frame_in_the_wcs(client) -> None:
         np.testing.assert_allclose(axes, comp["joints"], atol=1e-9)
         s_bits, t_bits = kuka_status_turn(kin, comp["joints"])
         assert (out["r"]["338"], out["r"]["339"]) == (s_bits, t_bits)
-        assert out["r"]["346"] == -1.0  # no bound computed
+        # the R block carries the answer's 95 % bound (mm), the one /compensate reports
+        assert comp["bound_95_mm"] > 0
+        assert out["r"]["346"] == pytest.approx(comp["bound_95_mm"], rel=1e-9)
         assert [out["r"][str(n)] for n in lay.orientation_rotvec] == [0.0, 0.0, 0.0]
 
     unreachable = ref_kuka_to_nc([9000.0, 0.0, 1000.0, 0.0, 90.0, 0.0], WCS)
