@@ -343,6 +343,35 @@ def _pose_late_refusal(
     return _late_refusal(None, 0.0, tol, bound, k)
 
 
+def _late_refusals(
+    limit: float | None,
+    norms: NDArray[np.float64],
+    tol: float | None,
+    bound: NDArray[np.float64] | None,
+) -> list[RefusalError | None]:
+    """Per batch row its correction_limit, then uncertain, refusal (None: neither), found
+    vectorised (the per-row loop only reads them)."""
+    out: list[RefusalError | None] = [None] * len(norms)
+    if limit is not None:
+        for k in np.flatnonzero(norms > limit).tolist():
+            out[k] = _limit(float(norms[k]), limit)
+    if bound is not None and tol is not None:
+        for k in np.flatnonzero(~(bound <= tol)).tolist():
+            if out[k] is None:
+                out[k] = _uncertain(float(bound[k]), tol)
+    return out
+
+
+def _uncertainty_rows(
+    std: NDArray[np.float64] | None, bound: NDArray[np.float64] | None, n: int
+) -> list[dict[str, Any]]:
+    """Per batch row its uncertainty fields ({} when they were not computed)."""
+    if std is None or bound is None:
+        empty: dict[str, Any] = {}
+        return [empty] * n
+    return [_uncertainty_fields(std[k], float(bound[k])) for k in range(n)]
+
+
 def _uncertainty_row(
     std: NDArray[np.float64] | None, bound: NDArray[np.float64] | None, k: int
 ) -> dict[str, Any]:
@@ -811,10 +840,12 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
     # one conversion to Python floats per array, not per pose
     pose_rows = np.concatenate([command[:, :3, 3], abc], axis=1).tolist()
     corr_rows, e_rows, q_rows = corr.tolist(), e[sel].tolist(), q[sel].tolist()
-    iter_rows, dist_rows, norm_rows = iters[sel].tolist(), dist.tolist(), norms.tolist()
+    iter_rows, dist_rows = iters[sel].tolist(), dist.tolist()
     s_rows, t_rows = status.tolist(), turn.tolist()
     trained = rt.configs.statuses
     tol, u_std, u_bound = b.uncertainty_rows(q[sel], c[sel])
+    late = _late_refusals(limit, norms, tol, u_bound)
+    extra = _uncertainty_rows(u_std, u_bound, len(norms))
     for k, j in enumerate(b.rows[sel].tolist()):
         if s_rows[k] not in trained:
             b.out[j] = _untrained(plan, rt, s_rows[k], t_rows[k])
@@ -822,9 +853,8 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
         if dist_rows[k] > rt.threshold:
             b.out[j] = _extrapolation(dist_rows[k], rt.threshold)
             continue
-        late = _late_refusal(limit, norm_rows[k], tol, u_bound, k)
-        if late is not None:
-            b.out[j] = late
+        if late[k] is not None:
+            b.out[j] = late[k]
             continue
         res: dict[str, Any] = {
             "pose": dict(zip("xyzabc", pose_rows[k], strict=True)),
@@ -835,8 +865,8 @@ def _batch_route(b: _Batch, hints: Sequence[Hint], ref_abc: NDArray[np.float64])
             "status": s_rows[k],
             "turn": t_rows[k],
             "iterations": iter_rows[k],
+            **extra[k],
         }
-        res.update(_uncertainty_row(u_std, u_bound, k))
         if rt.tool_change_pose is not None:
             res["tool_change"] = dict(rt.tool_change_pose)
         if rt.region is not None:
