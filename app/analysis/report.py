@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from app.analysis import plots
+from app.analysis.stats import ErrorStats
 
 UNCOMPENSATED = "Uncompensated"
 ALL = "all"
@@ -59,13 +60,8 @@ class Row(TypedDict):
 def _stats(norms: NDArray[np.float64]) -> Cell | None:
     if norms.size == 0:
         return None
-    return {
-        "n": int(norms.size),
-        "mean_mm": float(norms.mean()),
-        "min_mm": float(norms.min()),
-        "max_mm": float(norms.max()),
-        "rms_mm": float(np.sqrt(np.mean(norms**2))),
-    }
+    st = ErrorStats.of(norms)
+    return {"n": st.n, "mean_mm": st.mean, "min_mm": st.min, "max_mm": st.max, "rms_mm": st.rms}
 
 
 def _histogram(values: NDArray[np.float64], edges: NDArray[np.float64]) -> dict[str, Any]:

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
+from app.analysis.stats import ErrorStats
 from app.calibration.errors import CalibrationError
 from app.kinematics.dh import DHJoint, RobotKinematics, dh_transforms, fk_dh
 
@@ -345,7 +346,7 @@ class IdentificationResult:
 
 def _stats(r: NDArray[np.float64]) -> dict:
     d = np.linalg.norm(r.reshape(-1, 3), axis=1)
-    return {"mean": float(d.mean()), "max": float(d.max()), "rms": float(np.sqrt(np.mean(d**2)))}
+    return ErrorStats.of(d).plain("mean", "max", "rms")
 
 
 def identify(

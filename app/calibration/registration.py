@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from app.analysis.stats import ErrorStats
 from app.calibration.errors import CalibrationError
 from app.kinematics.dh import RobotKinematics, fk_dh
 from app.kinematics.poses import (
@@ -63,7 +64,7 @@ _ANGLE = {"base_rx", "base_ry", "base_rz", *TOOL_R_NAMES}
 
 
 def _stats(d: NDArray[np.float64]) -> dict[str, float]:
-    return {"mean": float(d.mean()), "max": float(d.max()), "rms": float(np.sqrt(np.mean(d**2)))}
+    return ErrorStats.of(d).plain("mean", "max", "rms")
 
 
 @dataclass(frozen=True)

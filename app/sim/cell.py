@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from app.analysis.stats import ErrorStats
 from app.kinematics.dh import RobotKinematics, fk_dh
 from app.kinematics.poses import compose, invert, matrix_to_pose, pose_to_matrix, transform_points
 from app.sim.tracker import LaserTracker
@@ -70,14 +71,7 @@ class UncompensatedErrors:
         return np.linalg.norm(self.errors_mm, axis=-1)
 
     def summary(self) -> dict[str, float]:
-        n = self.norms_mm
-        return {
-            "n": int(n.size),
-            "mean": float(np.mean(n)),
-            "min": float(np.min(n)),
-            "max": float(np.max(n)),
-            "rms": float(np.sqrt(np.mean(n**2))),
-        }
+        return ErrorStats.of(self.norms_mm).plain()
 
 
 class SimulatedCell:

@@ -13,6 +13,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from app.analysis.stats import ErrorStats
 from app.sim.tables import SEED_TABLE3_MM
 
 UploadFormat = Literal["json", "csv", "mixed"]
@@ -172,17 +173,7 @@ class RegionDrill:
 
     def summary(self) -> dict[str, float]:
         """n, mean, min, max, RMS of |residual| (mm); NaN when nothing was drilled."""
-        n = self.norms_mm
-        if n.size == 0:
-            nan = float("nan")
-            return {"n": 0, "mean": nan, "min": nan, "max": nan, "rms": nan}
-        return {
-            "n": int(n.size),
-            "mean": float(n.mean()),
-            "min": float(n.min()),
-            "max": float(n.max()),
-            "rms": float(np.sqrt(np.mean(n**2))),
-        }
+        return ErrorStats.of(self.norms_mm).plain()
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from app.analysis.stats import ErrorStats
 from app.db.base import json_safe
 from app.kinematics import poses
 
@@ -161,14 +162,7 @@ def norm_stats(c: Sequence[float] | None) -> dict[str, float | int] | None:
     """``n``, ``mean_mm``, ``min_mm``, ``max_mm``, ``rms_mm`` of merged sums; None for none."""
     if not c or c[0] == 0:
         return None
-    n = int(c[0])
-    return {
-        "n": n,
-        "mean_mm": c[1] / n,
-        "min_mm": c[3],
-        "max_mm": c[4],
-        "rms_mm": float(np.sqrt(max(c[2], 0.0) / n)),
-    }
+    return ErrorStats.of_sums(c).mm()
 
 
 def batch_audit(
