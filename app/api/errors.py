@@ -13,7 +13,7 @@ from sqlalchemy.exc import DBAPIError, InterfaceError, OperationalError
 from sqlalchemy.exc import TimeoutError as SQLAlchemyTimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app.errors import ProblemError
+from app.errors import ProblemError, problem_from_validation
 from app.schemas.common import Problem, ValidationIssue
 
 log = logging.getLogger("robopcs.errors")
@@ -51,10 +51,6 @@ def database_unavailable(exc: BaseException) -> bool:
     return isinstance(exc, DBAPIError) and bool(exc.connection_invalidated)
 
 
-def _clean_loc(loc: tuple[Any, ...] | list[Any]) -> list[str | int]:
-    return [p if isinstance(p, int) else str(p) for p in loc]
-
-
 def install(app: FastAPI) -> None:
     @app.exception_handler(ProblemError)
     async def _problem(_: Request, exc: ProblemError) -> JSONResponse:
@@ -64,16 +60,8 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
-        errors: list[dict[str, Any]] = [
-            {"loc": _clean_loc(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type")}
-            for e in exc.errors()
-        ]
-        first: dict[str, Any] = errors[0] if errors else {"loc": [], "msg": "invalid request"}
-        where = ".".join(str(p) for p in first["loc"])
-        detail = f"{where}: {first['msg']}" if where else first["msg"]
-        if len(errors) > 1:
-            detail += f" (and {len(errors) - 1} more)"
-        return problem_response(422, detail, errors=errors, title="Invalid request")
+        p = problem_from_validation(exc.errors())
+        return problem_response(p.status, p.detail, errors=p.errors, title=p.title)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:

@@ -18,7 +18,7 @@ from sqlalchemy.orm import Session
 from app.calibration.errors import CalibrationError
 from app.calibration.registration import Registration, register_campaign
 from app.db.models import Campaign, Robot
-from app.errors import ProblemError, invalid
+from app.errors import ProblemError, invalid, problem_from_validation
 from app.imports import ImportedPoints, ImportFormatError, parse_import
 from app.kinematics import poses
 from app.schemas.campaigns import CampaignRegistration
@@ -53,17 +53,7 @@ def split_options(options: Mapping[str, Any]) -> tuple[ImportServiceOptions, dic
     try:
         return ImportServiceOptions.model_validate(own), rest
     except ValidationError as exc:
-        errors = [
-            {"loc": ["options", *e["loc"]], "msg": e["msg"], "type": e["type"]}
-            for e in exc.errors(include_url=False)
-        ]
-        first = errors[0]
-        raise ProblemError(
-            422,
-            f"{'.'.join(map(str, first['loc']))}: {first['msg']}",
-            errors=errors,
-            title="Invalid request",
-        ) from None
+        raise problem_from_validation(exc.errors(include_url=False), ["options"]) from None
 
 
 def format_problem(exc: ImportFormatError) -> ProblemError:

@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import EngineerDep, HmiDep, PathId, QueryId, SessionDep, SettingsDep
-from app.errors import ProblemError
+from app.errors import ProblemError, problem_from_validation
 from app.schemas.campaigns import (
     CampaignCreate,
     CampaignOut,
@@ -154,17 +154,7 @@ def _validated_upload(raw: bytes) -> MeasurementUpload:
     try:
         return MeasurementUpload.model_validate(payload)
     except ValidationError as exc:
-        errors = [
-            {"loc": ["body", *e["loc"]], "msg": e["msg"], "type": e["type"]}
-            for e in exc.errors(include_url=False)
-        ]
-        first = errors[0]
-        raise ProblemError(
-            422,
-            f"{'.'.join(map(str, first['loc']))}: {first['msg']}",
-            errors=errors,
-            title="Invalid request",
-        ) from None
+        raise problem_from_validation(exc.errors(include_url=False), ["body"]) from None
 
 
 @router.get("/{campaign_id}/measurements", response_model=MeasurementPage)

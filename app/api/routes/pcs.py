@@ -16,7 +16,7 @@ from pydantic import ValidationError
 
 from app.api.deps import EngineerDep, HmiDep, PathId, SessionDep
 from app.api.errors import PROBLEM_RESPONSES, problem_response
-from app.errors import ProblemError, invalid
+from app.errors import ProblemError, invalid, problem_from_validation
 from app.pcs.nc import MAX_PROGRAM_BYTES, NcBudgetError, NcLimitError
 from app.schemas.common import Pose
 from app.schemas.pcs import (
@@ -298,16 +298,7 @@ def _validated_program(raw: bytes) -> NcCompensateRequest:
     except RecursionError:
         raise invalid(["body"], "nested too deeply") from None
     except ValidationError as exc:
-        errors = [
-            {"loc": ["body", *e["loc"]], "msg": e["msg"], "type": e["type"]} for e in exc.errors()
-        ]
-        first = errors[0]
-        raise ProblemError(
-            422,
-            f"{'.'.join(map(str, first['loc']))}: {first['msg']}",
-            errors=errors,
-            title="Invalid request",
-        ) from None
+        raise problem_from_validation(exc.errors(include_url=False), ["body"]) from None
 
 
 def _limit_problem(exc: NcLimitError) -> ProblemError:
