@@ -70,6 +70,9 @@ def _warm_up(state: Any) -> None:
     # would have held the loop, so it used a worker thread
     state.kernels_warm = True
     state.compensation.kernels_warm = True
+    from app.compensation import uncertainty
+
+    uncertainty.prepare()  # after the kernels: the first /compensate does not wait for it
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

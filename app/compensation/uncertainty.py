@@ -47,7 +47,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import nnls
-from scipy.stats import norm, qmc
 
 LEVEL = 0.95
 QMC_POINTS = 16384
@@ -63,10 +62,19 @@ def _z2() -> NDArray[np.float64]:
     """(QMC_POINTS, 3) squared standard normals from a seeded scrambled Sobol set."""
     global _Z2
     if _Z2 is None:
+        # scipy.stats is imported here, not with the module: it costs a service start about
+        # 0.4 s; the start-up thread fills these points once the kernels are loaded
+        from scipy.stats import norm, qmc
+
         u = qmc.Sobol(d=3, scramble=True, seed=20).random(QMC_POINTS)
         u = np.clip(u, 1e-12, 1 - 1e-12)
         _Z2 = np.ascontiguousarray(norm.ppf(u) ** 2)
     return _Z2
+
+
+def prepare() -> None:
+    """Draw the quantile's points now (the start-up thread: not the first bound's request)."""
+    _z2()
 
 
 def bound95(cov: NDArray[np.float64]) -> NDArray[np.float64]:
