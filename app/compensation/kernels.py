@@ -397,10 +397,9 @@ def _joint_error(
     (``dh_a``) - nominal FK (``dh_b``) when ``use_kin``; the rest are scratch arrays."""
     _kriging_row(XK, q, kinds, inv_len, a_rho, a_mu, hk, e)
     if use_kin:
-        fk_kernels._tcp_row(dh_a, base_a, tool_a, q, L, ta)
-        fk_kernels._tcp_row(dh_b, base_b, tool_b, q, L, tb)
+        fk_kernels._tcp_difference_row(dh_a, base_a, tool_a, dh_b, base_b, tool_b, q, L, tb, ta)
         for j in range(3):
-            e[j] += ta[j] - tb[j]
+            e[j] += ta[j]
 
 
 @njit(cache=True)

@@ -111,8 +111,26 @@ def tcp_position_difference(
     tb = np.empty(3)
     L = _last_row_scratch()
     for r in range(q.shape[0]):
-        _tcp_row(dh_a, base_a, tool_a, q[r], L, out[r])
-        _tcp_row(dh_b, base_b, tool_b, q[r], L, tb)
-        for k in range(3):
-            out[r, k] -= tb[k]
+        _tcp_difference_row(dh_a, base_a, tool_a, dh_b, base_b, tool_b, q[r], L, tb, out[r])
     return out
+
+
+@njit(cache=True)
+def _tcp_difference_row(
+    dh_a: NDArray[np.float64],
+    base_a: NDArray[np.float64],
+    tool_a: NDArray[np.float64],
+    dh_b: NDArray[np.float64],
+    base_b: NDArray[np.float64],
+    tool_b: NDArray[np.float64],
+    q: NDArray,
+    L: NDArray[np.float64],
+    tb: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    """TCP position of ``a`` minus that of ``b`` (3,) into out, one configuration q (n,) deg;
+    L and tb (3,) are scratch (:func:`_tcp_row`)."""
+    _tcp_row(dh_a, base_a, tool_a, q, L, out)
+    _tcp_row(dh_b, base_b, tool_b, q, L, tb)
+    for k in range(3):
+        out[k] -= tb[k]
